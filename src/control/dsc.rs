@@ -1,0 +1,266 @@
+//! The dynamic-surface controller (closed-loop.md §3). It knows only nominal values.
+//!
+//! ```text
+//! s1 = x2 − q̇d + Λ(x1 − qd)
+//! v1 = Km⁻¹[Km x1 + C(x1,x2)x2 + G(x1) + F x2 + M(x1){−k1 s1 − Ξ̂r + q̈d − Λ(x2 − q̇d)}]
+//! v̇1f = (v1 − v1f)/τ1
+//! s2 = x3 − v1f ;   v2 = −k2 s2 + v̇1f ;   v̇2f = (v2 − v2f)/τ2
+//! s3 = x4 − v2f ;   v3 = H⁻¹[Km(x3 − x1) + B x4 + J{−k3 s3 − Ξ̂a + v̇2f}] ;   v̇3f = (v3 − v3f)/τ3
+//! s4 = x5 − v3f ;   u = −k4 s4 + R x5 + Ke x4 − Ξ̂e + ĝ v̇3f
+//! ```
+//!
+//! with the σ-modified adaptation laws of each network and of ĝ.
+
+use super::srwnn;
+use crate::model::arm::{ArmCoeffs, ArmTrig};
+use crate::model::params::{ControllerParams, NominalParams};
+use crate::model::signals::RefSample;
+use crate::real::Real;
+use crate::sim::layout::*;
+
+/// Nominal model and gains in precision `T`.
+#[derive(Clone, Copy, Debug)]
+pub struct ControllerCoeffs<T> {
+    /// Nominal arm (M, C, G, F).
+    pub arm: ArmCoeffs<T>,
+    /// Nominal K_m (N m/rad).
+    pub km: [T; 3],
+    /// 1/K_m.
+    pub inv_km: [T; 3],
+    /// Nominal J (kg m²).
+    pub j: [T; 3],
+    /// Nominal B (N m s/rad).
+    pub b: [T; 3],
+    /// 1/H (A/(N m)).
+    pub inv_h: [T; 3],
+    /// Nominal R (Ω).
+    pub r: [T; 3],
+    /// Nominal K_e (V s/rad).
+    pub ke: [T; 3],
+    /// k1..k4 (1/s).
+    pub k: [T; 4],
+    /// Λ (1/s).
+    pub lambda: [T; 3],
+    /// Adaptation gains λ1..λ4 per joint.
+    pub gamma: [[T; 3]; 4],
+    /// σ1..σ4.
+    pub sigma: [T; 4],
+    /// 1/τ1..1/τ3 (1/s).
+    pub inv_tau: [T; 3],
+}
+
+/// What the controller computed at one evaluation (for traces and metrics).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ControlOut<T> {
+    /// Control voltage u (V).
+    pub u: [T; 3],
+    /// Ξ̂r per joint.
+    pub xi_r: [T; 3],
+    /// Ξ̂a per joint.
+    pub xi_a: [T; 3],
+    /// Ξ̂e per joint.
+    pub xi_e: [T; 3],
+}
+
+/// The virtual controls at t = 0, used to start the filters at their inputs.
+#[derive(Clone, Copy, Debug)]
+pub struct Virtuals<T> {
+    /// v1 (rad).
+    pub v1: [T; 3],
+    /// v2 (rad/s).
+    pub v2: [T; 3],
+    /// v3 (A).
+    pub v3: [T; 3],
+}
+
+/// Inputs of Ξ̂a: x_a = [x1, x3, x4, x5] (x3, x4, x5 are contiguous in the state).
+#[inline(always)]
+pub fn inputs_a<T: Real>(x: &[T; STATE_LEN]) -> [T; NA_IN] {
+    std::array::from_fn(|k| {
+        if k < N_JOINTS {
+            x[OFF_Q + k]
+        } else {
+            x[OFF_QM + k - N_JOINTS]
+        }
+    })
+}
+
+impl<T: Real> ControllerCoeffs<T> {
+    /// Converts the nominal parameters and gains.
+    pub fn new(nom: &NominalParams, c: &ControllerParams) -> Self {
+        Self {
+            arm: ArmCoeffs::new(&nom.arm),
+            km: nom.drive.km.map(T::c),
+            inv_km: nom.drive.km.map(|v| T::c(1.0 / v)),
+            j: nom.drive.j.map(T::c),
+            b: nom.drive.b.map(T::c),
+            inv_h: nom.drive.h.map(|v| T::c(1.0 / v)),
+            r: nom.drive.r.map(T::c),
+            ke: nom.drive.ke.map(T::c),
+            k: c.k.map(T::c),
+            lambda: c.lambda.map(T::c),
+            gamma: c.gamma.map(|g| g.map(T::c)),
+            sigma: c.sigma.map(T::c),
+            inv_tau: c.tau.map(|v| T::c(1.0 / v)),
+        }
+    }
+
+    /// v1 of the first surface, given Ξ̂r.
+    #[inline(always)]
+    fn v1(
+        &self,
+        tr: &ArmTrig<T>,
+        x: &[T; STATE_LEN],
+        rf: &RefSample<T>,
+        s1: &[T; 3],
+        xi_r: &[T; 3],
+    ) -> [T; 3] {
+        let qd = [x[OFF_QDOT], x[OFF_QDOT + 1], x[OFF_QDOT + 2]];
+        let m = self.arm.mass_matrix(tr);
+        let c = self.arm.coriolis(tr, &qd);
+        let g = self.arm.gravity(tr);
+        let inner = nalgebra::Vector3::from_fn(|i, _| {
+            -self.k[0] * s1[i] - xi_r[i] + rf.qdd[i] - self.lambda[i] * (qd[i] - rf.qd[i])
+        });
+        let mi = m * inner;
+        std::array::from_fn(|i| {
+            self.inv_km[i]
+                * (self.km[i] * x[OFF_Q + i] + c[i] + g[i] + self.arm.friction[i] * qd[i] + mi[i])
+        })
+    }
+
+    /// v3 of joint `i`, given s3, Ξ̂a and v̇2f.
+    #[inline(always)]
+    fn v3(&self, i: usize, x: &[T; STATE_LEN], s3: T, xi_a: T, v2f_dot: T) -> T {
+        self.inv_h[i]
+            * (self.km[i] * (x[OFF_QM + i] - x[OFF_Q + i])
+                + self.b[i] * x[OFF_QMDOT + i]
+                + self.j[i] * (-self.k[2] * s3 - xi_a + v2f_dot))
+    }
+
+    /// Evaluates the controller at state `x`, memories `mu`, reference `rf`. Writes the
+    /// derivatives of the filters, of every network weight and of ĝ into `dx`, and returns
+    /// the control and the network outputs.
+    #[inline(always)]
+    pub fn evaluate(
+        &self,
+        tr: &ArmTrig<T>,
+        x: &[T; STATE_LEN],
+        mu: &[T; MEM_LEN],
+        rf: &RefSample<T>,
+        dx: &mut [T; STATE_LEN],
+    ) -> ControlOut<T> {
+        let mut out = ControlOut {
+            u: [T::zero(); 3],
+            xi_r: [T::zero(); 3],
+            xi_a: [T::zero(); 3],
+            xi_e: [T::zero(); 3],
+        };
+        let xr: [T; NR_IN] = std::array::from_fn(|k| x[OFF_Q + k]); // [x1, x2, x3]
+        let xa = inputs_a(x);
+        let xe: [T; NE_IN] = std::array::from_fn(|k| x[OFF_QMDOT + k]); // [x4, x5]
+
+        let s1: [T; 3] = std::array::from_fn(|i| {
+            x[OFF_QDOT + i] - rf.qd[i] + self.lambda[i] * (x[OFF_Q + i] - rf.q[i])
+        });
+        for i in 0..3 {
+            let ow = OFF_WR + i * NR_W;
+            out.xi_r[i] = srwnn::output_adapt::<T, NR_IN>(
+                &x[ow..ow + NR_W],
+                &mu[MEM_R + i * NR_IN..MEM_R + (i + 1) * NR_IN],
+                &xr,
+                s1[i],
+                self.gamma[0][i],
+                self.sigma[0],
+                &mut dx[ow..ow + NR_W],
+            );
+        }
+        let v1 = self.v1(tr, x, rf, &s1, &out.xi_r);
+        let mut v1f_dot = [T::zero(); 3];
+        let mut v2f_dot = [T::zero(); 3];
+        for i in 0..3 {
+            v1f_dot[i] = (v1[i] - x[OFF_V1F + i]) * self.inv_tau[0];
+            let s2 = x[OFF_QM + i] - x[OFF_V1F + i];
+            let v2 = -self.k[1] * s2 + v1f_dot[i];
+            v2f_dot[i] = (v2 - x[OFF_V2F + i]) * self.inv_tau[1];
+            dx[OFF_V1F + i] = v1f_dot[i];
+            dx[OFF_V2F + i] = v2f_dot[i];
+        }
+        for i in 0..3 {
+            let s3 = x[OFF_QMDOT + i] - x[OFF_V2F + i];
+            let ow = OFF_WA + i * NA_W;
+            let xi_a = srwnn::output_adapt::<T, NA_IN>(
+                &x[ow..ow + NA_W],
+                &mu[MEM_A + i * NA_IN..MEM_A + (i + 1) * NA_IN],
+                &xa,
+                s3,
+                self.gamma[1][i],
+                self.sigma[1],
+                &mut dx[ow..ow + NA_W],
+            );
+            out.xi_a[i] = xi_a;
+            let v3 = self.v3(i, x, s3, xi_a, v2f_dot[i]);
+            let v3f_dot = (v3 - x[OFF_V3F + i]) * self.inv_tau[2];
+            dx[OFF_V3F + i] = v3f_dot;
+
+            let s4 = x[OFF_I + i] - x[OFF_V3F + i];
+            let ow = OFF_WE + i * NE_W;
+            let xi_e = srwnn::output_adapt::<T, NE_IN>(
+                &x[ow..ow + NE_W],
+                &mu[MEM_E + i * NE_IN..MEM_E + (i + 1) * NE_IN],
+                &xe,
+                s4,
+                self.gamma[2][i],
+                self.sigma[2],
+                &mut dx[ow..ow + NE_W],
+            );
+            out.xi_e[i] = xi_e;
+            let g_hat = x[OFF_GHAT + i];
+            out.u[i] = -self.k[3] * s4 + self.r[i] * x[OFF_I + i] + self.ke[i] * x[OFF_QMDOT + i]
+                - xi_e
+                + g_hat * v3f_dot;
+            dx[OFF_GHAT + i] = self.gamma[3][i] * (-v3f_dot * s4 - self.sigma[3] * g_hat);
+        }
+        out
+    }
+
+    /// Sets the filters of `x` to their inputs at t = 0, in order v1f, v2f, v3f
+    /// (closed-loop.md §3), and returns the virtual controls.
+    pub fn init_filters(
+        &self,
+        tr: &ArmTrig<T>,
+        x: &mut [T; STATE_LEN],
+        mu: &[T; MEM_LEN],
+        rf: &RefSample<T>,
+    ) -> Virtuals<T> {
+        let xr: [T; NR_IN] = std::array::from_fn(|k| x[OFF_Q + k]);
+        let s1: [T; 3] = std::array::from_fn(|i| {
+            x[OFF_QDOT + i] - rf.qd[i] + self.lambda[i] * (x[OFF_Q + i] - rf.q[i])
+        });
+        let xi_r: [T; 3] = std::array::from_fn(|i| {
+            let ow = OFF_WR + i * NR_W;
+            srwnn::output::<T, NR_IN>(&x[ow..ow + NR_W], &mu[MEM_R + i * NR_IN..], &xr)
+        });
+        let v1 = self.v1(tr, x, rf, &s1, &xi_r);
+        for i in 0..3 {
+            x[OFF_V1F + i] = v1[i];
+        }
+        // With v1f = v1, v̇1f = 0 and v2 = −k2 s2.
+        let v2: [T; 3] = std::array::from_fn(|i| -self.k[1] * (x[OFF_QM + i] - v1[i]));
+        for i in 0..3 {
+            x[OFF_V2F + i] = v2[i];
+        }
+        // With v2f = v2, v̇2f = 0.
+        let xa = inputs_a(x);
+        let v3: [T; 3] = std::array::from_fn(|i| {
+            let ow = OFF_WA + i * NA_W;
+            let xi_a = srwnn::output::<T, NA_IN>(&x[ow..ow + NA_W], &mu[MEM_A + i * NA_IN..], &xa);
+            let s3 = x[OFF_QMDOT + i] - x[OFF_V2F + i];
+            self.v3(i, x, s3, xi_a, T::zero())
+        });
+        for i in 0..3 {
+            x[OFF_V3F + i] = v3[i];
+        }
+        Virtuals { v1, v2, v3 }
+    }
+}

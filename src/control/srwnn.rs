@@ -1,0 +1,160 @@
+//! One-product-node self-recurrent wavelet neural network (closed-loop.md §4).
+//!
+//! Weights of a network with N inputs, in this order: a_k (N), m_k (N), d_k (N), θ_k (N), w.
+//!
+//! ```text
+//! u_k = x_k + θ_k μ_k ;  z_k = (u_k − m_k)/d_k ;  φ(z) = −z e^{−z²/2} ;  Φ = Π_k φ(z_k)
+//! y   = w Φ + Σ_k a_k x_k
+//! ```
+//!
+//! Θ = ∂y/∂W with the memories μ held constant; the products P_k = Π_{l≠k} φ(z_l) are
+//! built from prefix and suffix products, never by dividing by φ_k.
+
+use crate::real::Real;
+use crate::sim::layout::{w_a, w_d, w_m, w_out, w_theta};
+
+/// Output of one network.
+#[inline(always)]
+pub fn output<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N]) -> T {
+    let mut phi_prod = T::one();
+    let mut lin = T::zero();
+    for k in 0..N {
+        let u = x[k] + w[w_theta(N, k)] * mu[k];
+        let z = (u - w[w_m(N, k)]) / w[w_d(N, k)];
+        phi_prod *= -z * (-T::c(0.5) * z * z).exp();
+        lin += w[w_a(N, k)] * x[k];
+    }
+    w[w_out(N)] * phi_prod + lin
+}
+
+/// Output of one network and Θ = ∂y/∂W, written into `theta` (length 4N+1).
+#[inline(always)]
+pub fn output_theta<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N], theta: &mut [T]) -> T {
+    let mut z = [T::zero(); N];
+    let mut phi = [T::zero(); N];
+    let mut dphi = [T::zero(); N];
+    let mut lin = T::zero();
+    for k in 0..N {
+        let u = x[k] + w[w_theta(N, k)] * mu[k];
+        let zk = (u - w[w_m(N, k)]) / w[w_d(N, k)];
+        let e = (-T::c(0.5) * zk * zk).exp();
+        z[k] = zk;
+        phi[k] = -zk * e;
+        dphi[k] = (zk * zk - T::one()) * e;
+        lin += w[w_a(N, k)] * x[k];
+    }
+    // P_k = prefix[k] · suffix[k+1], without division.
+    let mut prefix = [T::one(); N];
+    for k in 1..N {
+        prefix[k] = prefix[k - 1] * phi[k - 1];
+    }
+    let big_phi = prefix[N - 1] * phi[N - 1];
+    let wout = w[w_out(N)];
+    let mut suffix = T::one();
+    for k in (0..N).rev() {
+        let p = prefix[k] * suffix;
+        let g = wout * p * dphi[k] / w[w_d(N, k)];
+        theta[w_a(N, k)] = x[k];
+        theta[w_m(N, k)] = -g;
+        theta[w_d(N, k)] = -g * z[k];
+        theta[w_theta(N, k)] = g * mu[k];
+        suffix *= phi[k];
+    }
+    theta[w_out(N)] = big_phi;
+    wout * big_phi + lin
+}
+
+/// Output of one network, with the σ-modified adaptation law written into `dw`:
+/// Ẇ = λ (Θ s − σ W).
+#[inline(always)]
+pub fn output_adapt<T: Real, const N: usize>(
+    w: &[T],
+    mu: &[T],
+    x: &[T; N],
+    s: T,
+    lambda: T,
+    sigma: T,
+    dw: &mut [T],
+) -> T {
+    let y = output_theta::<T, N>(w, mu, x, dw);
+    for (d, &wj) in dw.iter_mut().zip(w.iter()) {
+        *d = lambda * (*d * s - sigma * wj);
+    }
+    y
+}
+
+/// The memory update after a step: μ_k ← φ(z_k) at the new state, with the old μ inside u_k.
+#[inline(always)]
+pub fn update_memory<T: Real, const N: usize>(w: &[T], mu: &mut [T], x: &[T; N]) {
+    for k in 0..N {
+        let u = x[k] + w[w_theta(N, k)] * mu[k];
+        let z = (u - w[w_m(N, k)]) / w[w_d(N, k)];
+        mu[k] = -z * (-T::c(0.5) * z * z).exp();
+    }
+}
+
+/// Initial weights of closed-loop.md §4: a = 0, m = 0, d = 1, θ = 0, w = 0.
+pub fn init_weights<T: Real>(n: usize, w: &mut [T]) {
+    for (j, v) in w.iter_mut().enumerate().take(4 * n + 1) {
+        *v = if (2 * n..3 * n).contains(&j) {
+            T::one()
+        } else {
+            T::zero()
+        };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Θ equals central finite differences of the output, for each network size.
+    fn check_theta<const N: usize>() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(N as u64);
+        for trial in 0..20 {
+            let len = 4 * N + 1;
+            let mut w: Vec<f64> = (0..len).map(|_| rng.gen_range(-0.8..0.8)).collect();
+            for k in 0..N {
+                w[w_d(N, k)] = rng.gen_range(0.6..1.8) * if rng.gen() { 1.0 } else { -1.0 };
+            }
+            w[w_out(N)] = rng.gen_range(0.5..3.0);
+            let mu: Vec<f64> = (0..N).map(|_| rng.gen_range(-0.4..0.4)).collect();
+            let x: [f64; N] = std::array::from_fn(|_| rng.gen_range(-1.2..1.2));
+            let mut theta = vec![0.0; len];
+            let y = output_theta::<f64, N>(&w, &mu, &x, &mut theta);
+            assert!((y - output::<f64, N>(&w, &mu, &x)).abs() < 1e-14);
+            for j in 0..len {
+                let h = 1e-6;
+                let mut wp = w.clone();
+                wp[j] += h;
+                let mut wm = w.clone();
+                wm[j] -= h;
+                let fd =
+                    (output::<f64, N>(&wp, &mu, &x) - output::<f64, N>(&wm, &mu, &x)) / (2.0 * h);
+                // Central differences: truncation ~h², round-off ~1e-16/h.
+                const REL: f64 = 1e-6;
+                const ABS: f64 = 1e-10;
+                let tol = REL * theta[j].abs() + ABS;
+                assert!(
+                    (fd - theta[j]).abs() <= tol,
+                    "N={N} trial {trial} weight {j}: Θ={:e} finite difference={fd:e} (tol {tol:e})",
+                    theta[j]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn theta_matches_finite_differences_9_inputs() {
+        check_theta::<9>();
+    }
+    #[test]
+    fn theta_matches_finite_differences_12_inputs() {
+        check_theta::<12>();
+    }
+    #[test]
+    fn theta_matches_finite_differences_6_inputs() {
+        check_theta::<6>();
+    }
+}

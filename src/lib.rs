@@ -1,0 +1,17 @@
+//! # edfj-mc
+//!
+//! Monte Carlo robustness campaigns for the dynamic-surface controller with
+//! self-recurrent wavelet neural networks (DSC/SRWNN) of electrically driven
+//! flexible-joint robots.
+//!
+//! - [`model`]: the arm, the actual plant, reference and disturbance signals.
+//! - [`control`]: SRWNNs and the DSC controller with its adaptation laws.
+//! - [`sim`]: the state layout, RK4 with held memories, one run and its metrics.
+//! - [`scenario`]: scenario files, validation with key paths, `--set` overrides.
+//! - [`report`]: CSV, JSON and figures.
+
+pub mod control;
+pub mod model;
+pub mod real;
+pub mod scenario;
+pub mod sim;

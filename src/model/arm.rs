@@ -1,0 +1,168 @@
+//! Planar 3R arm in a vertical plane: inertia M(q), Coriolis/centrifugal vector C(q,q̇)q̇,
+//! gravity G(q) and potential energy (closed-loop.md §1).
+//!
+//! q1 is measured from the horizontal, q2 and q3 are relative angles. The same code serves
+//! the nominal arm (inside the controller) and the actual arm (inside the plant).
+
+use super::params::ArmParams;
+use crate::real::Real;
+use nalgebra::Matrix3;
+
+/// Constants of one arm, precomputed from its masses, lengths and inertias.
+#[derive(Clone, Copy, Debug)]
+pub struct ArmCoeffs<T> {
+    /// d1..d6 of closed-loop.md §1 (kg m²).
+    pub d: [T; 6],
+    /// Gravity coefficients: g(m1/2+m2+m3)a1, g(m2/2+m3)a2, g(m3/2)a3 (N m).
+    pub gc: [T; 3],
+    /// Viscous friction diagonal F (N m s/rad).
+    pub friction: [T; 3],
+}
+
+/// Trigonometric functions of q shared by the nominal and the actual arm.
+#[derive(Clone, Copy, Debug)]
+pub struct ArmTrig<T> {
+    /// cos q2, cos q3, cos(q2+q3).
+    pub c2: T,
+    /// cos q3.
+    pub c3: T,
+    /// cos(q2+q3).
+    pub c23: T,
+    /// sin q2.
+    pub s2: T,
+    /// sin q3.
+    pub s3: T,
+    /// sin(q2+q3).
+    pub s23: T,
+    /// cos q1, cos(q1+q2), cos(q1+q2+q3): absolute link angles.
+    pub ca: [T; 3],
+    /// sin of the absolute link angles (for the potential energy).
+    pub sa: [T; 3],
+}
+
+impl<T: Real> ArmTrig<T> {
+    /// Evaluates the functions of q once.
+    #[inline(always)]
+    pub fn new(q: &[T; 3]) -> Self {
+        let q23 = q[1] + q[2];
+        let q12 = q[0] + q[1];
+        let q123 = q12 + q[2];
+        Self {
+            c2: q[1].cos(),
+            c3: q[2].cos(),
+            c23: q23.cos(),
+            s2: q[1].sin(),
+            s3: q[2].sin(),
+            s23: q23.sin(),
+            ca: [q[0].cos(), q12.cos(), q123.cos()],
+            sa: [q[0].sin(), q12.sin(), q123.sin()],
+        }
+    }
+}
+
+impl<T: Real> ArmCoeffs<T> {
+    /// Precomputes the constants of an arm.
+    pub fn new(p: &ArmParams) -> Self {
+        let [m1, m2, m3] = p.mass;
+        let [a1, a2, a3] = p.length;
+        let [i1, i2, i3] = p.inertia;
+        let d = [
+            ((m1 / 4.0 + m2 + m3) * a1 * a1 + i1) / 2.0,
+            ((m2 / 4.0 + m3) * a2 * a2 + i2) / 2.0,
+            (m3 * a3 * a3 / 4.0 + i3) / 2.0,
+            (m2 / 2.0 + m3) * a1 * a2,
+            m3 * a1 * a3 / 2.0,
+            m3 * a2 * a3 / 2.0,
+        ];
+        let g = p.gravity;
+        let gc = [
+            g * (m1 / 2.0 + m2 + m3) * a1,
+            g * (m2 / 2.0 + m3) * a2,
+            g * (m3 / 2.0) * a3,
+        ];
+        Self {
+            d: d.map(T::c),
+            gc: gc.map(T::c),
+            friction: p.friction.map(T::c),
+        }
+    }
+
+    /// Inertia matrix M(q) (kg m²), symmetric.
+    #[inline(always)]
+    pub fn mass_matrix(&self, tr: &ArmTrig<T>) -> Matrix3<T> {
+        let [d1, d2, d3, d4, d5, d6] = self.d;
+        let two = T::c(2.0);
+        let m33 = two * d3;
+        let m23 = m33 + d6 * tr.c3;
+        let m22 = two * (d2 + d3) + two * d6 * tr.c3;
+        let m13 = m33 + d5 * tr.c23 + d6 * tr.c3;
+        let m12 = two * (d2 + d3) + d4 * tr.c2 + d5 * tr.c23 + two * d6 * tr.c3;
+        let m11 = two * (d1 + d2 + d3) + two * d4 * tr.c2 + two * d5 * tr.c23 + two * d6 * tr.c3;
+        Matrix3::new(m11, m12, m13, m12, m22, m23, m13, m23, m33)
+    }
+
+    /// ∂M/∂q2 and ∂M/∂q3 (M does not depend on q1), as the six upper entries
+    /// [11, 12, 13, 22, 23, 33].
+    #[inline(always)]
+    fn mass_partials(&self, tr: &ArmTrig<T>) -> ([T; 6], [T; 6]) {
+        let [_, _, _, d4, d5, d6] = self.d;
+        let two = T::c(2.0);
+        let z = T::zero();
+        let a = d4 * tr.s2;
+        let b = d5 * tr.s23;
+        let c = d6 * tr.s3;
+        let dq2 = [-two * (a + b), -(a + b), -b, z, z, z];
+        let dq3 = [-two * (b + c), -b - two * c, -(b + c), -two * c, -c, z];
+        (dq2, dq3)
+    }
+
+    /// Coriolis/centrifugal vector C(q,q̇)q̇ = Ṁq̇ − ½[q̇ᵀ(∂M/∂q_k)q̇]_k (N m).
+    #[inline(always)]
+    pub fn coriolis(&self, tr: &ArmTrig<T>, qd: &[T; 3]) -> [T; 3] {
+        let (p2, p3) = self.mass_partials(tr);
+        let sym = |e: &[T; 6], v: &[T; 3]| -> [T; 3] {
+            [
+                e[0] * v[0] + e[1] * v[1] + e[2] * v[2],
+                e[1] * v[0] + e[3] * v[1] + e[4] * v[2],
+                e[2] * v[0] + e[4] * v[1] + e[5] * v[2],
+            ]
+        };
+        let a2 = sym(&p2, qd);
+        let a3 = sym(&p3, qd);
+        // Ṁq̇ = (∂M/∂q2 q̇2 + ∂M/∂q3 q̇3) q̇
+        let mdot_qd = [
+            a2[0] * qd[1] + a3[0] * qd[2],
+            a2[1] * qd[1] + a3[1] * qd[2],
+            a2[2] * qd[1] + a3[2] * qd[2],
+        ];
+        let half = T::c(0.5);
+        let quad2 = qd[0] * a2[0] + qd[1] * a2[1] + qd[2] * a2[2];
+        let quad3 = qd[0] * a3[0] + qd[1] * a3[1] + qd[2] * a3[2];
+        [
+            mdot_qd[0],
+            mdot_qd[1] - half * quad2,
+            mdot_qd[2] - half * quad3,
+        ]
+    }
+
+    /// Gravity vector G(q) (N m).
+    #[inline(always)]
+    pub fn gravity(&self, tr: &ArmTrig<T>) -> [T; 3] {
+        let g3 = self.gc[2] * tr.ca[2];
+        let g2 = self.gc[1] * tr.ca[1] + g3;
+        let g1 = self.gc[0] * tr.ca[0] + g2;
+        [g1, g2, g3]
+    }
+
+    /// Potential energy V(q) with G = ∂V/∂q (J).
+    pub fn potential(&self, tr: &ArmTrig<T>) -> T {
+        self.gc[0] * tr.sa[0] + self.gc[1] * tr.sa[1] + self.gc[2] * tr.sa[2]
+    }
+
+    /// Kinetic energy ½ q̇ᵀ M q̇ (J).
+    pub fn kinetic(&self, tr: &ArmTrig<T>, qd: &[T; 3]) -> T {
+        let m = self.mass_matrix(tr);
+        let v = nalgebra::Vector3::new(qd[0], qd[1], qd[2]);
+        T::c(0.5) * v.dot(&(m * v))
+    }
+}

@@ -1,0 +1,119 @@
+//! The closed-loop right-hand side: reference, disturbances, controller and actual plant
+//! as one ODE over the 360-float state, with the SRWNN memories held as parameters.
+
+use crate::control::dsc::{ControlOut, ControllerCoeffs};
+use crate::control::srwnn;
+use crate::model::arm::ArmTrig;
+use crate::model::params::RunParams;
+use crate::model::plant::PlantCoeffs;
+use crate::model::signals::{disturbance_at, DisturbanceWindow, RefSample, Reference};
+use crate::real::Real;
+use crate::sim::layout::*;
+
+/// One closed loop (controller + plant + signals) in precision `T`.
+#[derive(Clone, Debug)]
+pub struct ClosedLoop<T> {
+    /// The controller (nominal model and gains).
+    pub ctrl: ControllerCoeffs<T>,
+    /// The actual plant.
+    pub plant: PlantCoeffs<T>,
+    /// The reference trajectory.
+    pub reference: Reference<T>,
+    /// Disturbance windows, scaled by `simulation.disturbance_scale`.
+    pub disturbances: Vec<DisturbanceWindow<T>>,
+    /// Initial ĝ (H).
+    pub g_hat0: [T; 3],
+}
+
+/// A right-hand-side evaluation's by-products.
+#[derive(Clone, Copy, Debug)]
+pub struct RhsOut<T> {
+    /// Controller outputs.
+    pub ctrl: ControlOut<T>,
+    /// The reference at that time.
+    pub reference: RefSample<T>,
+}
+
+impl<T: Real> ClosedLoop<T> {
+    /// Converts a run's `f64` parameters to precision `T`.
+    pub fn new(p: &RunParams) -> Self {
+        Self {
+            ctrl: ControllerCoeffs::new(&p.nominal, &p.controller),
+            plant: PlantCoeffs::new(&p.actual),
+            reference: Reference::new(&p.reference),
+            disturbances: p
+                .disturbances
+                .iter()
+                .map(|d| DisturbanceWindow::new(d, p.simulation.disturbance_scale))
+                .collect(),
+            g_hat0: p.controller.g_hat0.map(T::c),
+        }
+    }
+
+    /// The state at t = 0: plant at rest at zero, initial weights, ĝ(0), μ = 0, and the
+    /// filters started at their inputs.
+    pub fn initial_state(&self) -> ([T; STATE_LEN], [T; MEM_LEN]) {
+        let mut x = [T::zero(); STATE_LEN];
+        let mu = [T::zero(); MEM_LEN];
+        for i in 0..N_JOINTS {
+            srwnn::init_weights(NR_IN, &mut x[OFF_WR + i * NR_W..OFF_WR + (i + 1) * NR_W]);
+            srwnn::init_weights(NA_IN, &mut x[OFF_WA + i * NA_W..OFF_WA + (i + 1) * NA_W]);
+            srwnn::init_weights(NE_IN, &mut x[OFF_WE + i * NE_W..OFF_WE + (i + 1) * NE_W]);
+            x[OFF_GHAT + i] = self.g_hat0[i];
+        }
+        let q = [x[OFF_Q], x[OFF_Q + 1], x[OFF_Q + 2]];
+        let tr = ArmTrig::new(&q);
+        let rf = self.reference.at(T::zero());
+        self.ctrl.init_filters(&tr, &mut x, &mu, &rf);
+        (x, mu)
+    }
+
+    /// dx = f(t, x; μ).
+    #[inline(always)]
+    pub fn rhs(
+        &self,
+        t: T,
+        x: &[T; STATE_LEN],
+        mu: &[T; MEM_LEN],
+        dx: &mut [T; STATE_LEN],
+    ) -> RhsOut<T> {
+        let rf = self.reference.at(t);
+        let dist = disturbance_at(&self.disturbances, t);
+        let q = [x[OFF_Q], x[OFF_Q + 1], x[OFF_Q + 2]];
+        let tr = ArmTrig::new(&q);
+        let ctrl = self.ctrl.evaluate(&tr, x, mu, &rf, dx);
+        self.plant.derivatives(&tr, x, &ctrl.u, &dist, dx);
+        RhsOut {
+            ctrl,
+            reference: rf,
+        }
+    }
+
+    /// The memory update after a step: μ ← φ(z) at the new state with the old μ inside.
+    #[inline(always)]
+    pub fn update_memory(&self, x: &[T; STATE_LEN], mu: &mut [T; MEM_LEN]) {
+        let xr: [T; NR_IN] = std::array::from_fn(|k| x[OFF_Q + k]);
+        let xa: [T; NA_IN] = crate::control::dsc::inputs_a(x);
+        let xe: [T; NE_IN] = std::array::from_fn(|k| x[OFF_QMDOT + k]);
+        for i in 0..N_JOINTS {
+            let ow = OFF_WR + i * NR_W;
+            srwnn::update_memory::<T, NR_IN>(
+                &x[ow..ow + NR_W],
+                &mut mu[MEM_R + i * NR_IN..MEM_R + (i + 1) * NR_IN],
+                &xr,
+            );
+            let ow = OFF_WA + i * NA_W;
+            srwnn::update_memory::<T, NA_IN>(
+                &x[ow..ow + NA_W],
+                &mut mu[MEM_A + i * NA_IN..MEM_A + (i + 1) * NA_IN],
+                &xa,
+            );
+            let ow = OFF_WE + i * NE_W;
+            srwnn::update_memory::<T, NE_IN>(
+                &x[ow..ow + NE_W],
+                &mut mu[MEM_E + i * NE_IN..MEM_E + (i + 1) * NE_IN],
+                &xe,
+            );
+        }
+    }
+}
