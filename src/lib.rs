@@ -10,6 +10,7 @@
 //! - [`scenario`]: scenario files, validation with key paths, `--set` overrides.
 //! - [`report`]: CSV, JSON and figures.
 
+pub mod backend;
 pub mod control;
 pub mod model;
 pub mod real;

@@ -1,0 +1,77 @@
+//! Backends: a chunk of plants in, a chunk of metrics out. The campaign engine, `validate`
+//! and `bench` only see the [`Backend`] trait.
+
+pub mod cpu;
+
+use crate::model::params::RunParams;
+use crate::sim::metrics::RunMetrics;
+use crate::sim::run::RunOutput;
+
+/// Numeric precision of a backend's integration.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// IEEE single precision.
+    F32,
+    /// IEEE double precision.
+    F64,
+}
+
+impl Precision {
+    /// `"f32"` or `"f64"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::F64 => "f64",
+        }
+    }
+}
+
+impl std::str::FromStr for Precision {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "f32" => Ok(Precision::F32),
+            "f64" => Ok(Precision::F64),
+            _ => Err(format!("unknown precision `{s}` (expected f32 or f64)")),
+        }
+    }
+}
+
+/// Failures of a backend while running (not bad input).
+#[derive(Debug, thiserror::Error)]
+pub enum BackendError {
+    /// No GPU adapter could be found.
+    #[error("no GPU adapter found: {0}")]
+    NoAdapter(String),
+    /// The GPU device was lost.
+    #[error("GPU device lost: {0}")]
+    DeviceLost(String),
+    /// The device ran out of memory.
+    #[error("GPU out of memory: {0}")]
+    OutOfMemory(String),
+    /// Any other GPU failure.
+    #[error("GPU error: {0}")]
+    Gpu(String),
+    /// The plants of a chunk cannot be run by this backend.
+    #[error("unsupported input: {0}")]
+    Unsupported(String),
+}
+
+/// Something that simulates plants.
+pub trait Backend: Send + Sync {
+    /// `"cpu"` or `"gpu"`.
+    fn name(&self) -> &'static str;
+    /// The device, in words (CPU model and threads, or GPU adapter and driver).
+    fn device(&self) -> String;
+    /// Precision of the integration.
+    fn precision(&self) -> Precision;
+    /// Simulates each plant from t = 0 to its T; metrics in the same order as `plants`.
+    fn run_chunk(&self, plants: &[RunParams]) -> Result<Vec<RunMetrics>, BackendError>;
+    /// Simulates one plant with a trace of every `trace_every`-th sample.
+    fn simulate_traced(
+        &self,
+        plant: &RunParams,
+        trace_every: usize,
+    ) -> Result<RunOutput, BackendError>;
+}
