@@ -14,5 +14,6 @@ pub mod backend;
 pub mod control;
 pub mod model;
 pub mod real;
+pub mod report;
 pub mod scenario;
 pub mod sim;

@@ -1,0 +1,3 @@
+//! Outputs: CSV and JSON files, figures, the campaign report page.
+
+pub mod font;
