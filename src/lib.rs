@@ -11,6 +11,7 @@
 //! - [`report`]: CSV, JSON and figures.
 
 pub mod backend;
+pub mod cli;
 pub mod control;
 pub mod model;
 pub mod real;

@@ -1,1 +1,17 @@
-fn main() {}
+//! `edfj-mc`: parse the command line, run the command, map errors to exit codes
+//! (0 success, 1 run failed, 2 bad input).
+
+use clap::Parser;
+
+fn main() -> std::process::ExitCode {
+    let cli = edfj_mc::cli::args::Cli::parse();
+    match edfj_mc::cli::run(cli) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            let code = e.exit_code();
+            let err = anyhow::Error::new(e);
+            eprintln!("edfj-mc: error: {err:#}");
+            std::process::ExitCode::from(code as u8)
+        }
+    }
+}

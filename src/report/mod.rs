@@ -1,3 +1,6 @@
 //! Outputs: CSV and JSON files, figures, the campaign report page.
 
+pub mod figures;
 pub mod font;
+pub mod output;
+pub mod trajectory;

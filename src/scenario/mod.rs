@@ -26,3 +26,6 @@ impl ScenarioError {
         }
     }
 }
+
+/// The paper scenario (`scenarios/paper.toml`), built into the binary for `bench`.
+pub const PAPER_TOML: &str = include_str!("../../scenarios/paper.toml");

@@ -1,0 +1,104 @@
+//! `edfj-mc bench`: plant-steps per second of the closed loop on each backend.
+
+use crate::backend::cpu::CpuBackend;
+use crate::backend::{Backend, Precision};
+use crate::cli::args::{BackendKind, BenchArgs};
+use crate::cli::CliError;
+use crate::model::params::RunParams;
+use crate::scenario::{load_file, load_str};
+use serde::Serialize;
+use std::time::Instant;
+
+/// One measurement.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    /// `cpu` or `gpu`.
+    pub backend: String,
+    /// `f32` or `f64`.
+    pub precision: String,
+    /// Plants integrated together.
+    pub plants: usize,
+    /// Steps per plant.
+    pub steps: usize,
+    /// CPU threads (or 0 for the GPU).
+    pub threads: usize,
+    /// plants × steps / wall time.
+    pub plant_steps_per_s: f64,
+    /// Device, in words.
+    pub device: String,
+}
+
+/// Times `backend` on `plants` copies of `p` (best of `repeats`).
+pub fn measure(backend: &dyn Backend, p: &RunParams, plants: usize, threads: usize, repeats: usize) -> Result<BenchRow, CliError> {
+    let chunk = vec![p.clone(); plants];
+    let mut best = f64::INFINITY;
+    for _ in 0..repeats.max(1) {
+        let t = Instant::now();
+        let m = backend.run_chunk(&chunk)?;
+        best = best.min(t.elapsed().as_secs_f64());
+        if m.iter().any(|m| m.diverged) {
+            return Err(CliError::Failed("bench plant diverged; choose stable gains".into()));
+        }
+    }
+    Ok(BenchRow {
+        backend: backend.name().into(),
+        precision: backend.precision().name().into(),
+        plants,
+        steps: p.simulation.n_steps(),
+        threads,
+        plant_steps_per_s: (plants * p.simulation.n_steps()) as f64 / best,
+        device: backend.device(),
+    })
+}
+
+/// Runs the command.
+pub fn run(a: BenchArgs) -> Result<(), CliError> {
+    if a.steps == 0 {
+        return Err(CliError::BadInput("--steps: must be at least 1".into()));
+    }
+    let mut scn = match &a.scenario {
+        Some(path) => load_file(path, &[])?,
+        None => load_str(crate::scenario::PAPER_TOML, "built-in paper scenario", &[])?,
+    };
+    // The horizon is the number of steps asked for.
+    scn.run.simulation.t_end = a.steps as f64 * scn.run.simulation.dt;
+    scn.run.simulation.t_settle = 0.0;
+    let p = scn.run;
+    let mut rows = Vec::new();
+    if matches!(a.backend, BackendKind::Cpu | BackendKind::Auto) {
+        let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+        for precision in [Precision::F64, Precision::F32] {
+            let single = CpuBackend::new(precision, 1)?;
+            rows.push(measure(&single, &p, 1, 1, 3)?);
+            let all = CpuBackend::new(precision, cores)?;
+            let counts = if a.plants.is_empty() { vec![8 * cores] } else { a.plants.clone() };
+            for n in counts {
+                rows.push(measure(&all, &p, n, cores, 2)?);
+            }
+        }
+    }
+    if matches!(a.backend, BackendKind::Gpu | BackendKind::Auto) {
+        let gpu = super::gpu_backend(a.adapter.as_deref(), a.backend == BackendKind::Auto)?;
+        if let Some(gpu) = gpu {
+            let counts = if a.plants.is_empty() { vec![1_000, 10_000, 100_000] } else { a.plants.clone() };
+            for n in counts {
+                rows.push(measure(gpu.as_ref(), &p, n, 0, 1)?);
+            }
+        }
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&rows).unwrap_or_default());
+    } else {
+        println!(
+            "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18}  device",
+            "back", "prec", "plants", "steps", "threads", "plant-steps/s"
+        );
+        for r in &rows {
+            println!(
+                "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18.0}  {}",
+                r.backend, r.precision, r.plants, r.steps, r.threads, r.plant_steps_per_s, r.device
+            );
+        }
+    }
+    Ok(())
+}

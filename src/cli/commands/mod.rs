@@ -1,0 +1,71 @@
+//! One module per command, plus what they share: backend selection and manifests.
+
+pub mod bench;
+pub mod simulate;
+
+use super::args::{BackendArgs, BackendKind};
+use super::CliError;
+use crate::backend::cpu::CpuBackend;
+use crate::backend::{Backend, Precision};
+use sha2::{Digest, Sha256};
+
+/// Builds the backend a command asked for. `auto` takes a hardware GPU when there is one
+/// and the CPU otherwise (a CPU Vulkan device such as lavapipe is never chosen by `auto`).
+pub fn select_backend(a: &BackendArgs) -> Result<Box<dyn Backend>, CliError> {
+    let precision: Option<Precision> = a
+        .precision
+        .as_deref()
+        .map(str::parse)
+        .transpose()
+        .map_err(|e: String| CliError::BadInput(format!("--precision: {e}")))?;
+    match a.backend {
+        BackendKind::Cpu => Ok(Box::new(CpuBackend::new(
+            precision.unwrap_or(Precision::F64),
+            a.threads,
+        )?)),
+        BackendKind::Gpu => {
+            if precision == Some(Precision::F64) {
+                return Err(CliError::BadInput(
+                    "--precision f64: the GPU backend integrates in f32; use --backend cpu for f64".into(),
+                ));
+            }
+            gpu_backend(a.adapter.as_deref(), false)
+                .map_err(CliError::from)?
+                .ok_or_else(|| unreachable_none())
+        }
+        BackendKind::Auto => {
+            if precision != Some(Precision::F64) {
+                if let Ok(Some(b)) = gpu_backend(a.adapter.as_deref(), true) {
+                    return Ok(b);
+                }
+            }
+            Ok(Box::new(CpuBackend::new(
+                precision.unwrap_or(Precision::F64),
+                a.threads,
+            )?))
+        }
+    }
+}
+
+fn unreachable_none() -> CliError {
+    CliError::Failed("GPU backend selection returned nothing".into())
+}
+
+/// The GPU backend, if this build and machine have one. With `hardware_only`, a CPU
+/// Vulkan implementation (lavapipe) is not accepted.
+pub fn gpu_backend(
+    adapter: Option<&str>,
+    hardware_only: bool,
+) -> Result<Option<Box<dyn Backend>>, crate::backend::BackendError> {
+    let _ = (adapter, hardware_only);
+    Err(crate::backend::BackendError::NoAdapter(
+        "the GPU backend is not part of this build".into(),
+    ))
+}
+
+/// SHA-256 of the resolved scenario (after overrides), hex encoded.
+pub fn scenario_hash(source: &toml::Table) -> String {
+    let text = toml::to_string(source).unwrap_or_default();
+    let digest = Sha256::digest(text.as_bytes());
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}
