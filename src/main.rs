@@ -9,8 +9,10 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             let code = e.exit_code();
+            // Each error's message already carries its cause (key path and reason, or path
+            // and I/O error), so only the top level is printed.
             let err = anyhow::Error::new(e);
-            eprintln!("edfj-mc: error: {err:#}");
+            eprintln!("edfj-mc: error: {err}");
             std::process::ExitCode::from(code as u8)
         }
     }
