@@ -26,7 +26,10 @@ fn mass_matrix_is_symmetric_positive_definite() {
         assert_eq!(m, m.transpose(), "M not symmetric at q = {q:?}");
         let eig = m.symmetric_eigen().eigenvalues;
         let min = eig.min();
-        assert!(min > 1e-4, "M not positive definite at q = {q:?}: eigenvalues {eig:?}");
+        assert!(
+            min > 1e-4,
+            "M not positive definite at q = {q:?}: eigenvalues {eig:?}"
+        );
     }
 }
 
@@ -42,8 +45,8 @@ fn gravity_is_gradient_of_potential() {
             let (mut qp, mut qm) = (q, q);
             qp[k] += h;
             qm[k] -= h;
-            let fd = (arm.potential(&ArmTrig::new(&qp)) - arm.potential(&ArmTrig::new(&qm)))
-                / (2.0 * h);
+            let fd =
+                (arm.potential(&ArmTrig::new(&qp)) - arm.potential(&ArmTrig::new(&qm))) / (2.0 * h);
             const TOL: f64 = 1e-7;
             assert!(
                 (fd - g[k]).abs() <= TOL * (1.0 + g[k].abs()),
@@ -95,10 +98,16 @@ fn free_arm_energy_drift(gravity: f64, dt: f64, t_end: f64) -> f64 {
 fn free_arm_conserves_energy_under_rk4() {
     const TOL: f64 = 1e-9;
     let drift = free_arm_energy_drift(0.0, 1e-4, 2.0);
-    assert!(drift < TOL, "relative energy drift without gravity {drift:e} ≥ {TOL:e}");
+    assert!(
+        drift < TOL,
+        "relative energy drift without gravity {drift:e} ≥ {TOL:e}"
+    );
     // With gravity the total energy is conserved too (G is a gradient).
     let drift_g = free_arm_energy_drift(9.81, 1e-4, 2.0);
-    assert!(drift_g < TOL, "relative energy drift with gravity {drift_g:e} ≥ {TOL:e}");
+    assert!(
+        drift_g < TOL,
+        "relative energy drift with gravity {drift_g:e} ≥ {TOL:e}"
+    );
 }
 
 #[test]
@@ -113,8 +122,8 @@ fn coriolis_satisfies_power_identity() {
         let h = 1e-6;
         let qp: [f64; 3] = std::array::from_fn(|i| q[i] + h * qd[i]);
         let qm: [f64; 3] = std::array::from_fn(|i| q[i] - h * qd[i]);
-        let mdot = (arm.mass_matrix(&ArmTrig::new(&qp)) - arm.mass_matrix(&ArmTrig::new(&qm)))
-            / (2.0 * h);
+        let mdot =
+            (arm.mass_matrix(&ArmTrig::new(&qp)) - arm.mass_matrix(&ArmTrig::new(&qm))) / (2.0 * h);
         let v = nalgebra::Vector3::from(qd);
         let lhs = c[0] * qd[0] + c[1] * qd[1] + c[2] * qd[2];
         let rhs = 0.5 * v.dot(&(mdot * v));

@@ -43,7 +43,10 @@ fn paper_t6_matches_reference_f64() {
 fn f32_matches_f64_on_paper_and_adaptive_runs() {
     const TOL: f64 = 1e-3;
     for (file, sets) in [
-        ("scenarios/paper.toml", vec!["simulation.t_end=1.0", "simulation.dt=1e-4"]),
+        (
+            "scenarios/paper.toml",
+            vec!["simulation.t_end=1.0", "simulation.dt=1e-4"],
+        ),
         ("scenarios/adaptive.toml", vec![]),
     ] {
         let p = scenario(file, &sets);
@@ -71,7 +74,11 @@ fn paper_e_rms_converges_at_first_order_in_dt() {
         .collect();
     for (k, w) in want.iter().enumerate() {
         let r = rel(e[k][0], *w);
-        assert!(r < 1e-6, "e_rms_1 at dt #{k}: {} vs reference {w} (rel {r:e})", e[k][0]);
+        assert!(
+            r < 1e-6,
+            "e_rms_1 at dt #{k}: {} vs reference {w} (rel {r:e})",
+            e[k][0]
+        );
     }
     for j in 0..3 {
         let d1 = (e[0][j] - e[1][j]).abs();
@@ -180,10 +187,17 @@ fn unstable_gains_are_reported_as_diverged() {
             "controller.gamma3=1.0",
         ],
     );
-    for m in [simulate::<f64>(&p, None).metrics, simulate::<f32>(&p, None).metrics] {
+    for m in [
+        simulate::<f64>(&p, None).metrics,
+        simulate::<f32>(&p, None).metrics,
+    ] {
         assert!(m.diverged, "γ = 1 should diverge: {m:?}");
         let t = m.t_diverged.unwrap();
         assert!(t > 0.0 && t < 0.05, "divergence time {t} s");
-        assert!(m.steps < 500, "integration should stop at divergence, ran {}", m.steps);
+        assert!(
+            m.steps < 500,
+            "integration should stop at divergence, ran {}",
+            m.steps
+        );
     }
 }

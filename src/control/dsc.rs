@@ -242,14 +242,10 @@ impl<T: Real> ControllerCoeffs<T> {
             srwnn::output::<T, NR_IN>(&x[ow..ow + NR_W], &mu[MEM_R + i * NR_IN..], &xr)
         });
         let v1 = self.v1(tr, x, rf, &s1, &xi_r);
-        for i in 0..3 {
-            x[OFF_V1F + i] = v1[i];
-        }
+        x[OFF_V1F..OFF_V1F + 3].copy_from_slice(&v1);
         // With v1f = v1, v̇1f = 0 and v2 = −k2 s2.
         let v2: [T; 3] = std::array::from_fn(|i| -self.k[1] * (x[OFF_QM + i] - v1[i]));
-        for i in 0..3 {
-            x[OFF_V2F + i] = v2[i];
-        }
+        x[OFF_V2F..OFF_V2F + 3].copy_from_slice(&v2);
         // With v2f = v2, v̇2f = 0.
         let xa = inputs_a(x);
         let v3: [T; 3] = std::array::from_fn(|i| {
@@ -258,9 +254,7 @@ impl<T: Real> ControllerCoeffs<T> {
             let s3 = x[OFF_QMDOT + i] - x[OFF_V2F + i];
             self.v3(i, x, s3, xi_a, T::zero())
         });
-        for i in 0..3 {
-            x[OFF_V3F + i] = v3[i];
-        }
+        x[OFF_V3F..OFF_V3F + 3].copy_from_slice(&v3);
         Virtuals { v1, v2, v3 }
     }
 }

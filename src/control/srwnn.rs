@@ -31,12 +31,14 @@ pub fn output<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N]) -> T {
 #[inline(always)]
 pub fn output_theta<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N], theta: &mut [T]) -> T {
     let mut z = [T::zero(); N];
+    let mut inv_d = [T::zero(); N];
     let mut phi = [T::zero(); N];
     let mut dphi = [T::zero(); N];
     let mut lin = T::zero();
     for k in 0..N {
         let u = x[k] + w[w_theta(N, k)] * mu[k];
-        let zk = (u - w[w_m(N, k)]) / w[w_d(N, k)];
+        inv_d[k] = T::one() / w[w_d(N, k)];
+        let zk = (u - w[w_m(N, k)]) * inv_d[k];
         let e = (-T::c(0.5) * zk * zk).exp();
         z[k] = zk;
         phi[k] = -zk * e;
@@ -53,7 +55,7 @@ pub fn output_theta<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N], thet
     let mut suffix = T::one();
     for k in (0..N).rev() {
         let p = prefix[k] * suffix;
-        let g = wout * p * dphi[k] / w[w_d(N, k)];
+        let g = wout * p * dphi[k] * inv_d[k];
         theta[w_a(N, k)] = x[k];
         theta[w_m(N, k)] = -g;
         theta[w_d(N, k)] = -g * z[k];

@@ -6,7 +6,11 @@ use plotters::prelude::*;
 use std::io;
 use std::path::{Path, PathBuf};
 
-const JOINT_COLORS: [RGBColor; 3] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44)];
+const JOINT_COLORS: [RGBColor; 3] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+];
 const FONT: &str = "sans-serif";
 
 fn err<E: std::fmt::Display>(e: E) -> io::Error {
@@ -35,7 +39,11 @@ fn y_range(series: &[Series]) -> (f64, f64) {
         return (-1.0, 1.0);
     }
     let span = hi - lo;
-    let pad = if span > 0.0 { 0.08 * span } else { 0.1 * lo.abs().max(1e-12) };
+    let pad = if span > 0.0 {
+        0.08 * span
+    } else {
+        0.1 * lo.abs().max(1e-12)
+    };
     (lo - pad, hi + pad)
 }
 
@@ -72,13 +80,17 @@ fn panel<DB: DrawingBackend>(
                 .draw_series(DashedLineSeries::new(s.points.iter().copied(), 7, 5, style))
                 .map_err(err)?
                 .label(s.label.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(2))
+                });
         } else {
             chart
                 .draw_series(LineSeries::new(s.points.iter().copied(), style))
                 .map_err(err)?
                 .label(s.label.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(2))
+                });
         }
     }
     chart
@@ -140,7 +152,10 @@ pub fn write_figures(dir: &Path, rows: &[TraceRow], title: &str) -> io::Result<V
         let root = BitMapBackend::new(&p1, (1500, 1150)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let root = root
-            .titled(&format!("Fig. 1 — tracking results and errors ({title})"), (FONT, 26))
+            .titled(
+                &format!("Fig. 1 — tracking results and errors ({title})"),
+                (FONT, 26),
+            )
             .map_err(err)?;
         let cells = root.split_evenly((3, 2));
         for j in 0..3 {
@@ -158,14 +173,26 @@ pub fn write_figures(dir: &Path, rows: &[TraceRow], title: &str) -> io::Result<V
                     points: series_of(rows, |r| r.qd[j]),
                 },
             ];
-            panel(&cells[2 * j], &format!("Joint {}: position", j + 1), "angle (rad)", t_end, &track)?;
+            panel(
+                &cells[2 * j],
+                &format!("Joint {}: position", j + 1),
+                "angle (rad)",
+                t_end,
+                &track,
+            )?;
             let e = [Series {
                 label: format!("e{} = q{} − q_d{}", j + 1, j + 1, j + 1),
                 color: JOINT_COLORS[j],
                 dashed: false,
                 points: series_of(rows, |r| r.e[j]),
             }];
-            panel(&cells[2 * j + 1], &format!("Joint {}: tracking error", j + 1), "error (rad)", t_end, &e)?;
+            panel(
+                &cells[2 * j + 1],
+                &format!("Joint {}: tracking error", j + 1),
+                "error (rad)",
+                t_end,
+                &e,
+            )?;
         }
         root.present().map_err(err)?;
     }
@@ -177,13 +204,40 @@ pub fn write_figures(dir: &Path, rows: &[TraceRow], title: &str) -> io::Result<V
         let root = BitMapBackend::new(&p2, (1500, 1000)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let root = root
-            .titled(&format!("Fig. 2 — SRWNN outputs and ĝ ({title})"), (FONT, 26))
+            .titled(
+                &format!("Fig. 2 — SRWNN outputs and ĝ ({title})"),
+                (FONT, 26),
+            )
             .map_err(err)?;
         let cells = root.split_evenly((2, 2));
-        panel(&cells[0], "(a) SRWNN1: estimate of Ξr (robot dynamics)", "output (rad/s²)", t_end, &per_joint(rows, "Ξr est.", |r| r.xi_r))?;
-        panel(&cells[1], "(b) SRWNN2: estimate of Ξa (joint flexibility)", "output (rad/s²)", t_end, &per_joint(rows, "Ξa est.", |r| r.xi_a))?;
-        panel(&cells[2], "(c) SRWNN3: estimate of Ξe (actuator)", "output (V)", t_end, &per_joint(rows, "Ξe est.", |r| r.xi_e))?;
-        panel(&cells[3], "(d) ĝ, estimate of the inductance L (H)", "ĝ (H)", t_end, &per_joint(rows, "ĝ", |r| r.g_hat))?;
+        panel(
+            &cells[0],
+            "(a) SRWNN1: estimate of Ξr (robot dynamics)",
+            "output (rad/s²)",
+            t_end,
+            &per_joint(rows, "Ξr est.", |r| r.xi_r),
+        )?;
+        panel(
+            &cells[1],
+            "(b) SRWNN2: estimate of Ξa (joint flexibility)",
+            "output (rad/s²)",
+            t_end,
+            &per_joint(rows, "Ξa est.", |r| r.xi_a),
+        )?;
+        panel(
+            &cells[2],
+            "(c) SRWNN3: estimate of Ξe (actuator)",
+            "output (V)",
+            t_end,
+            &per_joint(rows, "Ξe est.", |r| r.xi_e),
+        )?;
+        panel(
+            &cells[3],
+            "(d) ĝ, estimate of the inductance L (H)",
+            "ĝ (H)",
+            t_end,
+            &per_joint(rows, "ĝ", |r| r.g_hat),
+        )?;
         root.present().map_err(err)?;
     }
     written.push(p2);
@@ -194,12 +248,33 @@ pub fn write_figures(dir: &Path, rows: &[TraceRow], title: &str) -> io::Result<V
         let root = BitMapBackend::new(&p3, (1500, 520)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let root = root
-            .titled(&format!("Fig. 3 — L2 norms of the SRWNN weights ({title})"), (FONT, 26))
+            .titled(
+                &format!("Fig. 3 — L2 norms of the SRWNN weights ({title})"),
+                (FONT, 26),
+            )
             .map_err(err)?;
         let cells = root.split_evenly((1, 3));
-        panel(&cells[0], "(a) SRWNN1: ‖Ŵr‖", "L2 norm", t_end, &per_joint(rows, "‖Ŵr‖", |r| r.wr_norm))?;
-        panel(&cells[1], "(b) SRWNN2: ‖Ŵa‖", "L2 norm", t_end, &per_joint(rows, "‖Ŵa‖", |r| r.wa_norm))?;
-        panel(&cells[2], "(c) SRWNN3: ‖Ŵe‖", "L2 norm", t_end, &per_joint(rows, "‖Ŵe‖", |r| r.we_norm))?;
+        panel(
+            &cells[0],
+            "(a) SRWNN1: ‖Ŵr‖",
+            "L2 norm",
+            t_end,
+            &per_joint(rows, "‖Ŵr‖", |r| r.wr_norm),
+        )?;
+        panel(
+            &cells[1],
+            "(b) SRWNN2: ‖Ŵa‖",
+            "L2 norm",
+            t_end,
+            &per_joint(rows, "‖Ŵa‖", |r| r.wa_norm),
+        )?;
+        panel(
+            &cells[2],
+            "(c) SRWNN3: ‖Ŵe‖",
+            "L2 norm",
+            t_end,
+            &per_joint(rows, "‖Ŵe‖", |r| r.we_norm),
+        )?;
         root.present().map_err(err)?;
     }
     written.push(p3);

@@ -233,7 +233,9 @@ pub fn run_params(root: &toml::Table) -> Result<RunParams, ScenarioError> {
                     target: d.targets("target")?,
                 };
                 d.finish()?;
-                if !(dist.t_off > dist.t_on) {
+                finite(&format!("{path}.t_on"), &[dist.t_on])?;
+                finite(&format!("{path}.t_off"), &[dist.t_off])?;
+                if dist.t_off <= dist.t_on {
                     return Err(ScenarioError::new(
                         format!("{path}.t_off"),
                         format!("must be after t_on ({} s ≤ {} s)", dist.t_off, dist.t_on),

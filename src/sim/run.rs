@@ -84,7 +84,9 @@ fn trace_row<T: Real>(t: f64, x: &[T; STATE_LEN], out: &super::closed_loop::RhsO
 #[inline]
 fn is_diverged<T: Real>(x: &[T; STATE_LEN], mu: &[T; MEM_LEN]) -> bool {
     let bound = T::c(DIVERGENCE_BOUND);
-    x[..OFF_WR].iter().any(|v| !(v.abs() <= bound))
+    x[..OFF_WR]
+        .iter()
+        .any(|v| !v.is_finite() || v.abs() > bound)
         || x[OFF_WR..].iter().any(|v| !v.is_finite())
         || mu.iter().any(|v| !v.is_finite())
 }

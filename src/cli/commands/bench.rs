@@ -29,7 +29,13 @@ pub struct BenchRow {
 }
 
 /// Times `backend` on `plants` copies of `p` (best of `repeats`).
-pub fn measure(backend: &dyn Backend, p: &RunParams, plants: usize, threads: usize, repeats: usize) -> Result<BenchRow, CliError> {
+pub fn measure(
+    backend: &dyn Backend,
+    p: &RunParams,
+    plants: usize,
+    threads: usize,
+    repeats: usize,
+) -> Result<BenchRow, CliError> {
     let chunk = vec![p.clone(); plants];
     let mut best = f64::INFINITY;
     for _ in 0..repeats.max(1) {
@@ -37,7 +43,9 @@ pub fn measure(backend: &dyn Backend, p: &RunParams, plants: usize, threads: usi
         let m = backend.run_chunk(&chunk)?;
         best = best.min(t.elapsed().as_secs_f64());
         if m.iter().any(|m| m.diverged) {
-            return Err(CliError::Failed("bench plant diverged; choose stable gains".into()));
+            return Err(CliError::Failed(
+                "bench plant diverged; choose stable gains".into(),
+            ));
         }
     }
     Ok(BenchRow {
@@ -66,12 +74,18 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
     let p = scn.run;
     let mut rows = Vec::new();
     if matches!(a.backend, BackendKind::Cpu | BackendKind::Auto) {
-        let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+        let cores = std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1);
         for precision in [Precision::F64, Precision::F32] {
             let single = CpuBackend::new(precision, 1)?;
             rows.push(measure(&single, &p, 1, 1, 3)?);
             let all = CpuBackend::new(precision, cores)?;
-            let counts = if a.plants.is_empty() { vec![8 * cores] } else { a.plants.clone() };
+            let counts = if a.plants.is_empty() {
+                vec![8 * cores]
+            } else {
+                a.plants.clone()
+            };
             for n in counts {
                 rows.push(measure(&all, &p, n, cores, 2)?);
             }
@@ -80,14 +94,21 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
     if matches!(a.backend, BackendKind::Gpu | BackendKind::Auto) {
         let gpu = super::gpu_backend(a.adapter.as_deref(), a.backend == BackendKind::Auto)?;
         if let Some(gpu) = gpu {
-            let counts = if a.plants.is_empty() { vec![1_000, 10_000, 100_000] } else { a.plants.clone() };
+            let counts = if a.plants.is_empty() {
+                vec![1_000, 10_000, 100_000]
+            } else {
+                a.plants.clone()
+            };
             for n in counts {
                 rows.push(measure(gpu.as_ref(), &p, n, 0, 1)?);
             }
         }
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&rows).unwrap_or_default());
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&rows).unwrap_or_default()
+        );
     } else {
         println!(
             "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18}  device",

@@ -26,12 +26,13 @@ pub fn select_backend(a: &BackendArgs) -> Result<Box<dyn Backend>, CliError> {
         BackendKind::Gpu => {
             if precision == Some(Precision::F64) {
                 return Err(CliError::BadInput(
-                    "--precision f64: the GPU backend integrates in f32; use --backend cpu for f64".into(),
+                    "--precision f64: the GPU backend integrates in f32; use --backend cpu for f64"
+                        .into(),
                 ));
             }
             gpu_backend(a.adapter.as_deref(), false)
                 .map_err(CliError::from)?
-                .ok_or_else(|| unreachable_none())
+                .ok_or_else(unreachable_none)
         }
         BackendKind::Auto => {
             if precision != Some(Precision::F64) {

@@ -12,7 +12,9 @@ use std::time::Instant;
 pub fn run(a: SimulateArgs) -> Result<(), CliError> {
     let scn = load_file(&a.scenario.scenario, &a.scenario.sets)?;
     if a.trace_every == Some(0) {
-        return Err(CliError::BadInput("--trace-every: must be at least 1".into()));
+        return Err(CliError::BadInput(
+            "--trace-every: must be at least 1".into(),
+        ));
     }
     check_writable(&a.out, a.force)?;
     let backend = select_backend(&a.backend)?;
@@ -67,8 +69,11 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
         "wall_time_s": wall,
     });
     let path = stage.path("manifest.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&manifest).unwrap_or_default() + "\n")
-        .map_err(io_err(&path))?;
+    std::fs::write(
+        &path,
+        serde_json::to_string_pretty(&manifest).unwrap_or_default() + "\n",
+    )
+    .map_err(io_err(&path))?;
     let dir = stage.commit().map_err(io_err(&a.out))?;
 
     let m = &out.metrics;
