@@ -1,3 +1,5 @@
 //! Outputs: CSV and JSON files, figures, the campaign report page.
 
 pub mod font;
+pub mod histplot;
+pub mod html;

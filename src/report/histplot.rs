@@ -1,0 +1,452 @@
+//! Figures of a campaign: one histogram per metric (`histograms/<metric>.png`) and scatter
+//! plots of a metric against a sampled parameter, as 900×500 PNGs meant to be pasted into a
+//! report: DejaVu Sans text ([`super::font`]), axis titles with units, tick labels with at
+//! most four significant digits (exponent form for very small or large magnitudes), a log x
+//! axis for log-binned histograms, and the spec threshold and the p95 drawn as vertical lines
+//! with a legend.
+//!
+//! PNG encoding goes through plotters' bitmap backend, which writes files; read the file back
+//! (e.g. [`super::html::Figure::from_png_file`]) to embed it in the report.
+
+use std::ops::Range;
+use std::path::Path;
+
+use plotters::coord::ranged1d::{Ranged, ValueFormatter};
+use plotters::coord::types::{RangedCoordf64, RangedCoordu64};
+use plotters::prelude::*;
+
+use crate::stats::Histogram;
+
+/// Width of every figure (px).
+pub const WIDTH: u32 = 900;
+/// Height of every figure (px).
+pub const HEIGHT: u32 = 500;
+
+const FONT: &str = "sans-serif";
+const BAR: RGBColor = RGBColor(76, 114, 176);
+const THRESHOLD: RGBColor = RGBColor(196, 30, 58);
+const P95: RGBColor = RGBColor(221, 132, 20);
+const POINT: RGBColor = RGBColor(76, 114, 176);
+
+/// A figure that could not be drawn or written.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// Drawing or encoding failed (the message of the plotting backend).
+    #[error("plot {path}: {message}")]
+    Draw {
+        /// The file being written.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// What to draw around a [`Histogram`].
+#[derive(Clone, Debug, Default)]
+pub struct HistogramPlot<'a> {
+    /// Figure title, e.g. `"e_ult, joint 1"`.
+    pub title: &'a str,
+    /// Quantity on the x axis, e.g. `"ultimate error e_ult"`.
+    pub quantity: &'a str,
+    /// Unit, e.g. `"rad"` (empty for a dimensionless quantity).
+    pub unit: &'a str,
+    /// Spec threshold (pass when the metric is at most this), drawn as a red line.
+    pub threshold: Option<f64>,
+    /// 95th percentile, drawn as an orange dashed line.
+    pub p95: Option<f64>,
+    /// Values left out of the histogram because they were not finite (diverged plants).
+    pub excluded: u64,
+}
+
+/// What to draw in a scatter plot of a metric (y) against a parameter (x).
+#[derive(Clone, Debug, Default)]
+pub struct ScatterPlot<'a> {
+    /// Metric name, e.g. `"e_ult_1"`.
+    pub metric: &'a str,
+    /// Unit of the metric.
+    pub metric_unit: &'a str,
+    /// Parameter name, e.g. `"actual.mass_2"`.
+    pub parameter: &'a str,
+    /// Unit of the parameter (may be empty).
+    pub parameter_unit: &'a str,
+    /// Spearman ρ of the pair, shown in the title.
+    pub rho: Option<f64>,
+    /// Spec threshold of the metric, drawn as a red horizontal line.
+    pub threshold: Option<f64>,
+}
+
+fn axis_title(quantity: &str, unit: &str) -> String {
+    if unit.is_empty() {
+        quantity.to_string()
+    } else {
+        format!("{quantity} ({unit})")
+    }
+}
+
+/// Tick label: at most four significant digits, trailing zeros trimmed, exponent form below
+/// 1e-3 and from 1e5 on.
+pub fn fmt_tick(v: f64) -> String {
+    if !v.is_finite() {
+        return format!("{v}");
+    }
+    let a = v.abs();
+    if a < 1e-12 {
+        return "0".to_string();
+    }
+    if !(1e-3..1e5).contains(&a) {
+        let s = format!("{v:.2e}");
+        // "1.50e-4" → "1.5e-4", "1.00e6" → "1e6"
+        let (mant, exp) = s.split_once('e').unwrap_or((&s, "0"));
+        let mant = trim_zeros(mant);
+        return format!("{mant}e{exp}");
+    }
+    let decimals = (3 - a.log10().floor() as i32).max(0) as usize;
+    trim_zeros(&format!("{v:.decimals$}")).to_string()
+}
+
+/// A value for legends and tables: four significant digits.
+pub fn fmt_value(v: f64) -> String {
+    fmt_tick(v)
+}
+
+fn trim_zeros(s: &str) -> &str {
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.')
+    } else {
+        s
+    }
+}
+
+fn draw_err<E: std::fmt::Debug>(path: &Path) -> impl FnOnce(E) -> PlotError + '_ {
+    move |e| PlotError::Draw {
+        path: path.display().to_string(),
+        message: format!("{e:?}"),
+    }
+}
+
+/// Range `lo..hi` padded by `frac` of its width (of its log width when `log`).
+fn padded(lo: f64, hi: f64, frac: f64, log: bool) -> Range<f64> {
+    if log {
+        let f = 10f64.powf((hi / lo).log10() * frac);
+        (lo / f)..(hi * f)
+    } else {
+        let w = hi - lo;
+        (lo - w * frac)..(hi + w * frac)
+    }
+}
+
+/// Writes the histogram figure to `path` (PNG, [`WIDTH`]×[`HEIGHT`]).
+pub fn write_histogram_png(
+    hist: &Histogram,
+    plot: &HistogramPlot<'_>,
+    path: &Path,
+) -> Result<(), PlotError> {
+    super::font::ensure_registered();
+    let root = BitMapBackend::new(path, (WIDTH, HEIGHT)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err(path))?;
+    if hist.counts.is_empty() {
+        draw_empty(&root, plot.title, "no finite values to plot").map_err(draw_err(path))?;
+        return root.present().map_err(draw_err(path));
+    }
+    let mut lo = hist.edges[0];
+    let mut hi = *hist.edges.last().unwrap();
+    let log = hist.log_scale;
+    for t in [plot.threshold, plot.p95].into_iter().flatten() {
+        if t.is_finite() && (!log || t > 0.0) {
+            lo = lo.min(t);
+            hi = hi.max(t);
+        }
+    }
+    let x = padded(lo, hi, 0.03, log);
+    let ymax = hist.counts.iter().copied().max().unwrap_or(1).max(1);
+    // Headroom for the legend above the tallest bar.
+    let ytop = (ymax as f64 * 1.22).ceil() as u64 + 1;
+    let x_title = axis_title(plot.quantity, plot.unit);
+    let mut chart = ChartBuilder::on(&root);
+    chart
+        .caption(plot.title, (FONT, 24))
+        .margin_top(12)
+        .margin_left(16)
+        .margin_right(28)
+        .margin_bottom(10)
+        .x_label_area_size(58)
+        .y_label_area_size(78);
+    if log {
+        let c = chart
+            .build_cartesian_2d(x.log_scale(), 0u64..ytop)
+            .map_err(draw_err(path))?;
+        draw_histogram_body(c, hist, plot, &x_title, ytop).map_err(draw_err(path))?;
+    } else {
+        let c = chart
+            .build_cartesian_2d(x, 0u64..ytop)
+            .map_err(draw_err(path))?;
+        draw_histogram_body(c, hist, plot, &x_title, ytop).map_err(draw_err(path))?;
+    }
+    root.present().map_err(draw_err(path))
+}
+
+type DrawResult =
+    Result<(), DrawingAreaErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>>;
+
+fn draw_histogram_body<'a, X>(
+    mut chart: ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, RangedCoordu64>>,
+    hist: &Histogram,
+    plot: &HistogramPlot<'_>,
+    x_title: &str,
+    ytop: u64,
+) -> DrawResult
+where
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    let n = hist.total();
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(BLACK.mix(0.12))
+        .x_desc(x_title)
+        .y_desc("plants per bin")
+        .x_labels(10)
+        .y_labels(8)
+        .x_label_formatter(&|v| fmt_tick(*v))
+        .y_label_formatter(&|v| format!("{v}"))
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .draw()?;
+
+    let label = if plot.excluded > 0 {
+        format!("plants (n = {n}; {} non-finite left out)", plot.excluded)
+    } else {
+        format!("plants (n = {n})")
+    };
+    chart
+        .draw_series(
+            hist.counts
+                .iter()
+                .enumerate()
+                .filter(|(_, &c)| c > 0)
+                .map(|(i, &c)| {
+                    Rectangle::new(
+                        [(hist.edges[i], 0u64), (hist.edges[i + 1], c)],
+                        BAR.filled(),
+                    )
+                }),
+        )?
+        .label(label)
+        .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 16, y + 6)], BAR.filled()));
+    // Thin white separators between bars.
+    chart.draw_series(
+        hist.counts
+            .iter()
+            .enumerate()
+            .filter(|(_, &c)| c > 0)
+            .map(|(i, &c)| {
+                Rectangle::new(
+                    [(hist.edges[i], 0u64), (hist.edges[i + 1], c)],
+                    WHITE.stroke_width(1),
+                )
+            }),
+    )?;
+
+    if let Some(p) = plot.p95.filter(|v| v.is_finite()) {
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(p, 0u64), (p, ytop)],
+                8,
+                5,
+                P95.stroke_width(2),
+            ))?
+            .label(format!("p95 = {}", fmt_value(p)))
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], P95.stroke_width(2)));
+    }
+    if let Some(t) = plot.threshold.filter(|v| v.is_finite()) {
+        chart
+            .draw_series(LineSeries::new(
+                [(t, 0u64), (t, ytop)],
+                THRESHOLD.stroke_width(3),
+            ))?
+            .label(format!("spec limit = {}", fmt_value(t)))
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], THRESHOLD.stroke_width(3)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .margin(10)
+        .label_font((FONT, 15))
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK.mix(0.4))
+        .draw()?;
+    Ok(())
+}
+
+fn draw_empty(
+    root: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    title: &str,
+    message: &str,
+) -> DrawResult {
+    let style = TextStyle::from((FONT, 24).into_font()).color(&BLACK);
+    root.draw_text(title, &style, (20, 16))?;
+    let grey = BLACK.mix(0.6);
+    let style = TextStyle::from((FONT, 18).into_font()).color(&grey);
+    root.draw_text(message, &style, (20, (HEIGHT / 2) as i32))?;
+    Ok(())
+}
+
+/// Writes a scatter plot of `metric` (y) against `param` (x) to `path` (PNG,
+/// [`WIDTH`]×[`HEIGHT`]). Rows where either value is non-finite are left out; the y axis is
+/// logarithmic when every metric value is positive and they span more than two decades.
+pub fn write_scatter_png(
+    param: &[f64],
+    metric: &[f64],
+    plot: &ScatterPlot<'_>,
+    path: &Path,
+) -> Result<(), PlotError> {
+    super::font::ensure_registered();
+    let pts: Vec<(f64, f64)> = param
+        .iter()
+        .zip(metric)
+        .filter(|(a, b)| a.is_finite() && b.is_finite())
+        .map(|(a, b)| (*a, *b))
+        .collect();
+    let title = match plot.rho {
+        Some(r) => format!(
+            "{} vs {}  (Spearman ρ = {:+.2})",
+            plot.metric, plot.parameter, r
+        ),
+        None => format!("{} vs {}", plot.metric, plot.parameter),
+    };
+    let root = BitMapBackend::new(path, (WIDTH, HEIGHT)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err(path))?;
+    if pts.is_empty() {
+        draw_empty(&root, &title, "no finite values to plot").map_err(draw_err(path))?;
+        return root.present().map_err(draw_err(path));
+    }
+    let (mut xlo, mut xhi) = (f64::INFINITY, f64::NEG_INFINITY);
+    let (mut ylo, mut yhi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for &(x, y) in &pts {
+        xlo = xlo.min(x);
+        xhi = xhi.max(x);
+        ylo = ylo.min(y);
+        yhi = yhi.max(y);
+    }
+    let log_y = ylo > 0.0 && yhi / ylo > 100.0;
+    if let Some(t) = plot
+        .threshold
+        .filter(|t| t.is_finite() && (!log_y || *t > 0.0))
+    {
+        ylo = ylo.min(t);
+        yhi = yhi.max(t);
+    }
+    let widen = |lo: f64, hi: f64| {
+        if lo == hi {
+            let d = if lo == 0.0 { 0.5 } else { 0.05 * lo.abs() };
+            (lo - d, hi + d)
+        } else {
+            (lo, hi)
+        }
+    };
+    let (xlo, xhi) = widen(xlo, xhi);
+    let (ylo, yhi) = widen(ylo, yhi);
+    let x = padded(xlo, xhi, 0.03, false);
+    let x_title = axis_title(plot.parameter, plot.parameter_unit);
+    let y_title = axis_title(plot.metric, plot.metric_unit);
+    let mut chart = ChartBuilder::on(&root);
+    chart
+        .caption(&title, (FONT, 24))
+        .margin_top(12)
+        .margin_left(16)
+        .margin_right(28)
+        .margin_bottom(10)
+        .x_label_area_size(58)
+        .y_label_area_size(86);
+    if log_y {
+        let y = padded(ylo, yhi, 0.04, true);
+        let c = chart
+            .build_cartesian_2d(x, y.log_scale())
+            .map_err(draw_err(path))?;
+        draw_scatter_body(c, &pts, plot, &x_title, &y_title).map_err(draw_err(path))?;
+    } else {
+        let y = padded(ylo, yhi, 0.04, false);
+        let c = chart.build_cartesian_2d(x, y).map_err(draw_err(path))?;
+        draw_scatter_body(c, &pts, plot, &x_title, &y_title).map_err(draw_err(path))?;
+    }
+    root.present().map_err(draw_err(path))
+}
+
+fn draw_scatter_body<'a, Y>(
+    mut chart: ChartContext<'a, BitMapBackend<'a>, Cartesian2d<RangedCoordf64, Y>>,
+    pts: &[(f64, f64)],
+    plot: &ScatterPlot<'_>,
+    x_title: &str,
+    y_title: &str,
+) -> DrawResult
+where
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(BLACK.mix(0.12))
+        .x_desc(x_title)
+        .y_desc(y_title)
+        .x_labels(10)
+        .y_labels(8)
+        .x_label_formatter(&|v| fmt_tick(*v))
+        .y_label_formatter(&|v| fmt_tick(*v))
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .draw()?;
+    // Smaller, more transparent markers for big campaigns so density stays visible.
+    let (r, alpha) = match pts.len() {
+        0..=500 => (3, 0.7),
+        501..=5000 => (2, 0.45),
+        _ => (1, 0.25),
+    };
+    chart
+        .draw_series(
+            pts.iter()
+                .map(|&(x, y)| Circle::new((x, y), r, POINT.mix(alpha).filled())),
+        )?
+        .label(format!("plants (n = {})", pts.len()))
+        .legend(|(x, y)| Circle::new((x + 8, y), 4, POINT.filled()));
+    if let Some(t) = plot.threshold.filter(|v| v.is_finite()) {
+        let xr = chart.x_range();
+        chart
+            .draw_series(LineSeries::new(
+                [(xr.start, t), (xr.end, t)],
+                THRESHOLD.stroke_width(3),
+            ))?
+            .label(format!("spec limit = {}", fmt_value(t)))
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], THRESHOLD.stroke_width(3)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .margin(10)
+        .label_font((FONT, 15))
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK.mix(0.4))
+        .draw()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fmt_tick;
+
+    #[test]
+    fn tick_formatting() {
+        assert_eq!(fmt_tick(0.0), "0");
+        assert_eq!(fmt_tick(1e-17), "0");
+        assert_eq!(fmt_tick(0.05), "0.05");
+        assert_eq!(fmt_tick(0.0125), "0.0125");
+        assert_eq!(fmt_tick(1.0), "1");
+        assert_eq!(fmt_tick(12.5), "12.5");
+        assert_eq!(fmt_tick(1234.5678), "1235");
+        assert_eq!(fmt_tick(0.30000000000000004), "0.3");
+        assert_eq!(fmt_tick(1e-4), "1e-4");
+        assert_eq!(fmt_tick(1.5e-4), "1.5e-4");
+        assert_eq!(fmt_tick(2.0e6), "2e6");
+        assert_eq!(fmt_tick(-0.25), "-0.25");
+    }
+}

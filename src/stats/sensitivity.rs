@@ -1,0 +1,177 @@
+//! Which sampled parameter drives which metric: Spearman rank correlation between every
+//! parameter column and every metric column of a campaign.
+//!
+//! Spearman's ρ is the Pearson correlation of the ranks, with tied values given the average of
+//! the ranks they span (so it is exact with ties, not the 1 − 6Σd²/… shortcut). Rows where
+//! either value is non-finite (metrics of diverged plants are NaN) are dropped pairwise.
+//! ρ is `None` when fewer than three rows remain or either column is constant over them.
+
+use serde::{Deserialize, Serialize};
+
+/// The rank correlation of one metric with one parameter.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Sensitivity {
+    /// Metric column, e.g. `e_ult_1`.
+    pub metric: String,
+    /// Parameter column, e.g. `actual.mass_2`.
+    pub parameter: String,
+    /// Spearman ρ ∈ [−1, 1].
+    pub rho: f64,
+}
+
+/// Spearman rank correlation of `x` and `y` (same length; see the module docs).
+///
+/// # Panics
+/// If `x` and `y` differ in length.
+pub fn spearman(x: &[f64], y: &[f64]) -> Option<f64> {
+    assert_eq!(x.len(), y.len(), "spearman: columns differ in length");
+    let (xs, ys): (Vec<f64>, Vec<f64>) = x
+        .iter()
+        .zip(y)
+        .filter(|(a, b)| a.is_finite() && b.is_finite())
+        .map(|(a, b)| (*a, *b))
+        .unzip();
+    if xs.len() < 3 {
+        return None;
+    }
+    let rx = average_ranks(&xs);
+    let ry = average_ranks(&ys);
+    pearson(&rx, &ry)
+}
+
+/// Ranks 1..=n, ties sharing the mean of their ranks.
+pub fn average_ranks(v: &[f64]) -> Vec<f64> {
+    let mut idx: Vec<usize> = (0..v.len()).collect();
+    idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
+    let mut ranks = vec![0.0; v.len()];
+    let mut i = 0;
+    while i < idx.len() {
+        let mut j = i + 1;
+        while j < idx.len() && v[idx[j]] == v[idx[i]] {
+            j += 1;
+        }
+        // Positions i..j (0-based) hold ranks i+1..=j; their mean is (i + 1 + j) / 2.
+        let r = (i + 1 + j) as f64 / 2.0;
+        for &k in &idx[i..j] {
+            ranks[k] = r;
+        }
+        i = j;
+    }
+    ranks
+}
+
+fn pearson(x: &[f64], y: &[f64]) -> Option<f64> {
+    let n = x.len() as f64;
+    let mx = x.iter().sum::<f64>() / n;
+    let my = y.iter().sum::<f64>() / n;
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (a, b) in x.iter().zip(y) {
+        let (dx, dy) = (a - mx, b - my);
+        sxy += dx * dy;
+        sxx += dx * dx;
+        syy += dy * dy;
+    }
+    if sxx <= 0.0 || syy <= 0.0 {
+        return None;
+    }
+    Some((sxy / (sxx * syy).sqrt()).clamp(-1.0, 1.0))
+}
+
+/// ρ of every (metric, parameter) pair, grouped by metric in the order given and, within a
+/// metric, sorted by |ρ| descending (ties keep the parameters' order). Pairs whose ρ is
+/// undefined are left out.
+pub fn rank_parameters(params: &[(&str, &[f64])], metrics: &[(&str, &[f64])]) -> Vec<Sensitivity> {
+    let mut out = Vec::new();
+    for (m, my) in metrics {
+        let mut group: Vec<Sensitivity> = params
+            .iter()
+            .filter_map(|(p, px)| {
+                spearman(px, my).map(|rho| Sensitivity {
+                    metric: (*m).to_string(),
+                    parameter: (*p).to_string(),
+                    rho,
+                })
+            })
+            .collect();
+        group.sort_by(|a, b| b.rho.abs().total_cmp(&a.rho.abs()));
+        out.extend(group);
+    }
+    out
+}
+
+/// The most influential parameter of each metric: the first entry per metric of a
+/// [`rank_parameters`] result, in metric order.
+pub fn most_influential(ranked: &[Sensitivity]) -> Vec<&Sensitivity> {
+    let mut out: Vec<&Sensitivity> = Vec::new();
+    for s in ranked {
+        if !out.iter().any(|o| o.metric == s.metric) {
+            out.push(s);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranks_with_ties() {
+        assert_eq!(
+            average_ranks(&[10.0, 20.0, 20.0, 5.0, 20.0]),
+            vec![2.0, 4.0, 4.0, 1.0, 4.0]
+        );
+    }
+
+    #[test]
+    fn hand_computed_with_ties() {
+        // x = [1, 2, 2, 3], y = [1, 3, 2, 4]
+        // rank x = [1, 2.5, 2.5, 4], rank y = [1, 3, 2, 4]; both means 2.5.
+        // dx = [-1.5, 0, 0, 1.5], dy = [-1.5, 0.5, -0.5, 1.5]
+        // Σdxdy = 2.25 + 2.25 = 4.5; Σdx² = 4.5; Σdy² = 2.25+0.25+0.25+2.25 = 5
+        // ρ = 4.5 / √(4.5·5) = 0.9486832980505138
+        let rho = spearman(&[1.0, 2.0, 2.0, 3.0], &[1.0, 3.0, 2.0, 4.0]).unwrap();
+        assert!((rho - 0.948_683_298_050_513_8).abs() < 1e-12, "{rho}");
+    }
+
+    #[test]
+    fn monotone_is_plus_minus_one() {
+        let x: Vec<f64> = (0..50).map(|i| i as f64 * 0.3).collect();
+        let up: Vec<f64> = x.iter().map(|v| v.exp()).collect();
+        let down: Vec<f64> = x.iter().map(|v| -v * v * v).collect();
+        assert_eq!(spearman(&x, &up), Some(1.0));
+        assert_eq!(spearman(&x, &down), Some(-1.0));
+    }
+
+    #[test]
+    fn degenerate_and_non_finite() {
+        assert_eq!(spearman(&[1.0, 2.0], &[2.0, 1.0]), None);
+        assert_eq!(spearman(&[1.0, 1.0, 1.0, 1.0], &[1.0, 2.0, 3.0, 4.0]), None);
+        // NaN rows dropped: what remains is monotone.
+        let r = spearman(
+            &[1.0, 2.0, 3.0, 4.0, 5.0],
+            &[1.0, f64::NAN, 3.0, f64::INFINITY, 9.0],
+        );
+        assert_eq!(r, Some(1.0));
+        // Only two finite rows remain.
+        assert_eq!(spearman(&[1.0, 2.0, 3.0], &[1.0, f64::NAN, 3.0]), None);
+    }
+
+    #[test]
+    fn ranking_orders_by_abs_rho() {
+        let a: Vec<f64> = (0..20).map(|i| i as f64).collect();
+        let b: Vec<f64> = (0..20).map(|i| ((i * 7) % 20) as f64).collect();
+        let c: Vec<f64> = vec![1.0; 20];
+        let m: Vec<f64> = (0..20)
+            .map(|i| -(i as f64) + 0.1 * ((i * 7) % 20) as f64)
+            .collect();
+        let ranked = rank_parameters(&[("b", &b), ("a", &a), ("c", &c)], &[("m", &m)]);
+        assert_eq!(ranked.len(), 2); // c is constant
+        assert_eq!(ranked[0].parameter, "a");
+        assert!(ranked[0].rho < -0.9);
+        assert!(ranked[0].rho.abs() >= ranked[1].rho.abs());
+        let top = most_influential(&ranked);
+        assert_eq!(top.len(), 1);
+        assert_eq!(top[0].parameter, "a");
+    }
+}
