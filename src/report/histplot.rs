@@ -135,6 +135,15 @@ fn padded(lo: f64, hi: f64, frac: f64, log: bool) -> Range<f64> {
     }
 }
 
+/// Position of `v` along an axis from `lo` to `hi` as a fraction in [0, 1].
+fn axis_fraction(v: f64, lo: f64, hi: f64, log: bool) -> f64 {
+    if log {
+        (v / lo).ln() / (hi / lo).ln()
+    } else {
+        (v - lo) / (hi - lo)
+    }
+}
+
 /// Writes the histogram figure to `path` (PNG, [`WIDTH`]×[`HEIGHT`]).
 pub fn write_histogram_png(
     hist: &Histogram,
@@ -160,7 +169,7 @@ pub fn write_histogram_png(
     let x = padded(lo, hi, 0.03, log);
     let ymax = hist.counts.iter().copied().max().unwrap_or(1).max(1);
     // Headroom for the legend above the tallest bar.
-    let ytop = (ymax as f64 * 1.22).ceil() as u64 + 1;
+    let ytop = (ymax as f64 * 1.3).ceil() as u64 + 1;
     let x_title = axis_title(plot.quantity, plot.unit);
     let mut chart = ChartBuilder::on(&root);
     chart
@@ -170,7 +179,7 @@ pub fn write_histogram_png(
         .margin_right(28)
         .margin_bottom(10)
         .x_label_area_size(58)
-        .y_label_area_size(78);
+        .y_label_area_size(70);
     if log {
         let c = chart
             .build_cartesian_2d(x.log_scale(), 0u64..ytop)
@@ -199,6 +208,24 @@ where
     X: Ranged<ValueType = f64> + ValueFormatter<f64>,
 {
     let n = hist.total();
+    // Legend in the upper corner over the lower bars.
+    let (x_lo, x_hi) = (chart.x_range().start, chart.x_range().end);
+    let frac = |v: f64| axis_fraction(v, x_lo, x_hi, hist.log_scale);
+    let (mut left, mut right) = (0u64, 0u64);
+    for (i, &c) in hist.counts.iter().enumerate() {
+        let (a, b) = (frac(hist.edges[i]), frac(hist.edges[i + 1]));
+        if a < 0.45 {
+            left = left.max(c);
+        }
+        if b > 0.55 {
+            right = right.max(c);
+        }
+    }
+    let legend_at = if right > left {
+        SeriesLabelPosition::UpperLeft
+    } else {
+        SeriesLabelPosition::UpperRight
+    };
     chart
         .configure_mesh()
         .disable_x_mesh()
@@ -270,10 +297,10 @@ where
     }
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        .position(legend_at)
         .margin(10)
         .label_font((FONT, 15))
-        .background_style(WHITE.mix(0.9))
+        .background_style(WHITE)
         .border_style(BLACK.mix(0.4))
         .draw()?;
     Ok(())
@@ -364,11 +391,11 @@ pub fn write_scatter_png(
         let c = chart
             .build_cartesian_2d(x, y.log_scale())
             .map_err(draw_err(path))?;
-        draw_scatter_body(c, &pts, plot, &x_title, &y_title).map_err(draw_err(path))?;
+        draw_scatter_body(c, &pts, log_y, plot, &x_title, &y_title).map_err(draw_err(path))?;
     } else {
         let y = padded(ylo, yhi, 0.04, false);
         let c = chart.build_cartesian_2d(x, y).map_err(draw_err(path))?;
-        draw_scatter_body(c, &pts, plot, &x_title, &y_title).map_err(draw_err(path))?;
+        draw_scatter_body(c, &pts, log_y, plot, &x_title, &y_title).map_err(draw_err(path))?;
     }
     root.present().map_err(draw_err(path))
 }
@@ -376,6 +403,7 @@ pub fn write_scatter_png(
 fn draw_scatter_body<'a, Y>(
     mut chart: ChartContext<'a, BitMapBackend<'a>, Cartesian2d<RangedCoordf64, Y>>,
     pts: &[(f64, f64)],
+    log_y: bool,
     plot: &ScatterPlot<'_>,
     x_title: &str,
     y_title: &str,
@@ -396,6 +424,24 @@ where
         .label_style((FONT, 15))
         .axis_desc_style((FONT, 17))
         .draw()?;
+    // Legend in the less crowded upper corner.
+    let (xr, yr) = (chart.x_range(), chart.y_range());
+    let (mut left, mut right) = (0usize, 0usize);
+    for &(x, y) in pts {
+        if axis_fraction(y, yr.start, yr.end, log_y) > 0.7 {
+            let fx = axis_fraction(x, xr.start, xr.end, false);
+            if fx < 0.45 {
+                left += 1;
+            } else if fx > 0.55 {
+                right += 1;
+            }
+        }
+    }
+    let legend_at = if right > left {
+        SeriesLabelPosition::UpperLeft
+    } else {
+        SeriesLabelPosition::UpperRight
+    };
     // Smaller, more transparent markers for big campaigns so density stays visible.
     let (r, alpha) = match pts.len() {
         0..=500 => (3, 0.7),
@@ -410,7 +456,6 @@ where
         .label(format!("plants (n = {})", pts.len()))
         .legend(|(x, y)| Circle::new((x + 8, y), 4, POINT.filled()));
     if let Some(t) = plot.threshold.filter(|v| v.is_finite()) {
-        let xr = chart.x_range();
         chart
             .draw_series(LineSeries::new(
                 [(xr.start, t), (xr.end, t)],
@@ -421,10 +466,10 @@ where
     }
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        .position(legend_at)
         .margin(10)
         .label_font((FONT, 15))
-        .background_style(WHITE.mix(0.9))
+        .background_style(WHITE)
         .border_style(BLACK.mix(0.4))
         .draw()?;
     Ok(())

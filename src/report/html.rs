@@ -243,6 +243,8 @@ td.l, th.l { text-align:left; }
 tr.group td { border-top:2px solid #b9c1cb; }
 td.over { color:var(--bad); font-weight:700; }
 td.nan { color:var(--muted); }
+table.worst th:first-child, table.worst td:first-child { position:sticky; left:0; background:#fff; }
+table.worst th:first-child { background:#eef1f5; }
 .bar { display:inline-block; height:10px; background:var(--accent); vertical-align:middle; margin-right:6px; border-radius:2px; }
 .bar.neg { background:#c0504d; }
 .figs { display:grid; grid-template-columns: repeat(auto-fill, minmax(min(100%, 900px), 1fr)); gap:16px; }
@@ -599,46 +601,60 @@ fn worst_section(h: &mut String, d: &ReportData) {
         h.push_str("<p class=\"muted\">No plants listed.</p>\n");
         return;
     }
-    if !w.ranked_by.is_empty() {
-        let _ = writeln!(
-            h,
-            "<p class=\"muted\">Ranked by {}. Re-simulate one with <code>edfj-mc replay DIR --plant K --out DIR2</code>.</p>",
-            escape(&w.ranked_by)
-        );
+    let _ = writeln!(
+        h,
+        "<p class=\"muted\">{}One column per plant, worst first; values above the spec limit are in red. \
+         Re-simulate one with <code>edfj-mc replay DIR --plant K --out DIR2</code>.</p>",
+        if w.ranked_by.is_empty() {
+            String::new()
+        } else {
+            format!("Ranked by {}. ", escape(&w.ranked_by))
+        }
+    );
+    // Transposed (a row per column of plants.csv) so that metrics and parameters both fit.
+    h.push_str("<div class=\"tablewrap\"><table class=\"worst\">\n<tr><th class=\"l\">plant</th>");
+    for r in &w.rows {
+        let _ = write!(h, "<th>{}</th>", r.plant);
     }
-    h.push_str("<div class=\"tablewrap\"><table>\n<tr><th>plant</th><th class=\"l\">diverged</th>");
-    for n in &w.metric_names {
-        let _ = write!(h, "<th>{}</th>", escape(n));
-    }
-    for n in &w.parameter_names {
-        let _ = write!(h, "<th>{}</th>", escape(n));
+    h.push_str("</tr>\n<tr><td class=\"l\">diverged</td>");
+    for r in &w.rows {
+        if r.diverged {
+            h.push_str("<td class=\"over\">yes</td>");
+        } else {
+            h.push_str("<td>no</td>");
+        }
     }
     h.push_str("</tr>\n");
-    for r in &w.rows {
-        let _ = write!(
-            h,
-            "<tr><td>{}</td><td class=\"l{}\">{}</td>",
-            r.plant,
-            if r.diverged { " over" } else { "" },
-            if r.diverged { "yes" } else { "no" }
-        );
-        for (i, v) in r.metrics.iter().enumerate() {
-            let limit = w
-                .metric_names
-                .get(i)
-                .and_then(|name| limit_of(&d.spec, name));
-            let over = matches!(limit, Some(l) if v.is_finite() && *v > l);
-            let class = if over {
+    let cols = w.rows.len() + 1;
+    let _ = writeln!(
+        h,
+        "<tr class=\"group\"><th class=\"l\" colspan=\"{cols}\">metrics</th></tr>"
+    );
+    for (i, name) in w.metric_names.iter().enumerate() {
+        let limit = limit_of(&d.spec, name);
+        let _ = write!(h, "<tr><td class=\"l\">{}</td>", escape(name));
+        for r in &w.rows {
+            let v = r.metrics.get(i).copied().unwrap_or(f64::NAN);
+            let class = if matches!(limit, Some(l) if v.is_finite() && v > l) {
                 " class=\"over\""
             } else if !v.is_finite() {
                 " class=\"nan\""
             } else {
                 ""
             };
-            let _ = write!(h, "<td{class}>{}</td>", num(Some(*v)));
+            let _ = write!(h, "<td{class}>{}</td>", num(Some(v)));
         }
-        for v in &r.parameters {
-            let _ = write!(h, "<td>{}</td>", num(Some(*v)));
+        h.push_str("</tr>\n");
+    }
+    let _ = writeln!(
+        h,
+        "<tr class=\"group\"><th class=\"l\" colspan=\"{cols}\">sampled parameters</th></tr>"
+    );
+    for (i, name) in w.parameter_names.iter().enumerate() {
+        let _ = write!(h, "<tr><td class=\"l\">{}</td>", escape(name));
+        for r in &w.rows {
+            let v = r.parameters.get(i).copied().unwrap_or(f64::NAN);
+            let _ = write!(h, "<td>{}</td>", num(Some(v)));
         }
         h.push_str("</tr>\n");
     }
