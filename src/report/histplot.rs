@@ -477,7 +477,63 @@ where
 
 #[cfg(test)]
 mod tests {
-    use super::fmt_tick;
+    use super::*;
+
+    fn is_png(path: &Path) -> bool {
+        let b = std::fs::read(path).unwrap();
+        b.len() > 1000 && b.starts_with(b"\x89PNG\r\n\x1a\n")
+    }
+
+    #[test]
+    fn degenerate_figures_render() {
+        // EDFJ_REPORT_OUT=DIR keeps the figures for a look.
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = std::env::var_os("EDFJ_REPORT_OUT").map_or(tmp.path().to_path_buf(), |d| {
+            let d = std::path::PathBuf::from(d).join("degenerate");
+            std::fs::create_dir_all(&d).unwrap();
+            d
+        });
+        let cases: [(&str, Vec<f64>, Option<f64>); 4] = [
+            ("constant", vec![0.02; 50], Some(0.05)),
+            ("empty", vec![f64::NAN; 5], Some(0.05)),
+            (
+                "signed",
+                (0..200).map(|i| (i as f64 - 100.0) * 0.37).collect(),
+                Some(-300.0),
+            ),
+            (
+                "far-threshold",
+                (1..300).map(|i| 1e-3 * i as f64 * i as f64).collect(),
+                Some(1e4),
+            ),
+        ];
+        for (name, values, threshold) in cases {
+            let h = Histogram::auto(&values);
+            let p = dir.join(format!("{name}.png"));
+            let plot = HistogramPlot {
+                title: name,
+                quantity: "value",
+                unit: "rad",
+                threshold,
+                p95: None,
+                excluded: 0,
+            };
+            write_histogram_png(&h, &plot, &p).unwrap();
+            assert!(is_png(&p), "{name}");
+            let x: Vec<f64> = (0..values.len()).map(|i| i as f64).collect();
+            let sp = ScatterPlot {
+                metric: name,
+                metric_unit: "rad",
+                parameter: "index",
+                parameter_unit: "",
+                rho: None,
+                threshold,
+            };
+            let q = dir.join(format!("{name}-scatter.png"));
+            write_scatter_png(&x, &values, &sp, &q).unwrap();
+            assert!(is_png(&q), "{name} scatter");
+        }
+    }
 
     #[test]
     fn tick_formatting() {

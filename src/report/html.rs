@@ -393,11 +393,11 @@ fn verdict(h: &mut String, d: &ReportData) {
             } else {
                 "bad"
             };
-            let _ = write!(
+            let _ = writeln!(
                 h,
                 "<div class=\"card {class}\" id=\"pass-rate\"><div class=\"label\">pass rate against spec</div>\
                  <div class=\"big\">{}</div>\
-                 <div class=\"sub\">{} of {} plants pass · {} % Wilson interval <b>{} – {}</b></div></div>\n",
+                 <div class=\"sub\">{} of {} plants pass · {} % Wilson interval <b>{} – {}</b></div></div>",
                 pct(p.rate(), decimals),
                 p.passes,
                 p.evaluated,
@@ -406,11 +406,11 @@ fn verdict(h: &mut String, d: &ReportData) {
                 pct(p.hi, decimals),
             );
             let fails = p.evaluated - p.passes;
-            let _ = write!(
+            let _ = writeln!(
                 h,
                 "<div class=\"card {}\"><div class=\"label\">failing plants</div>\
                  <div class=\"big\">{fails}</div><div class=\"sub\">violate at least one threshold \
-                 (diverged plants included)</div></div>\n",
+                 (diverged plants included)</div></div>",
                 if fails == 0 { "ok" } else { "bad" }
             );
         }
@@ -421,10 +421,10 @@ fn verdict(h: &mut String, d: &ReportData) {
             );
         }
     }
-    let _ = write!(
+    let _ = writeln!(
         h,
         "<div class=\"card {}\" id=\"diverged\"><div class=\"label\">diverged runs</div>\
-         <div class=\"big\">{}</div><div class=\"sub\">{} of {} plants ({})</div></div>\n",
+         <div class=\"big\">{}</div><div class=\"sub\">{} of {} plants ({})</div></div>",
         if d.diverged == 0 { "ok" } else { "bad" },
         d.diverged,
         d.diverged,
