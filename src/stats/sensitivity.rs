@@ -79,14 +79,60 @@ fn pearson(x: &[f64], y: &[f64]) -> Option<f64> {
 
 /// ρ of every (metric, parameter) pair, grouped by metric in the order given and, within a
 /// metric, sorted by |ρ| descending (ties keep the parameters' order). Pairs whose ρ is
-/// undefined are left out.
+/// undefined are left out. Each ρ equals [`spearman`] of the pair, bit for bit; ranks are
+/// computed once per column and per set of finite metric rows rather than once per pair.
+///
+/// # Panics
+/// If the columns differ in length.
 pub fn rank_parameters(params: &[(&str, &[f64])], metrics: &[(&str, &[f64])]) -> Vec<Sensitivity> {
+    // Parameter ranks per row mask (the finite rows of a metric); usually every metric shares
+    // one mask (the plants that did not diverge). `None`: the parameter is not finite on every
+    // row of the mask, so the pair falls back to `spearman`.
+    type Ranks = Vec<Option<Vec<f64>>>;
+    let mut cache: Vec<(Vec<bool>, Ranks)> = Vec::new();
     let mut out = Vec::new();
     for (m, my) in metrics {
+        for (_, px) in params {
+            assert_eq!(
+                px.len(),
+                my.len(),
+                "rank_parameters: columns differ in length"
+            );
+        }
+        let mask: Vec<bool> = my.iter().map(|v| v.is_finite()).collect();
+        let ym: Vec<f64> = my.iter().copied().filter(|v| v.is_finite()).collect();
+        if ym.len() < 3 {
+            continue;
+        }
+        let ry = average_ranks(&ym);
+        let slot = match cache.iter().position(|(k, _)| *k == mask) {
+            Some(i) => i,
+            None => {
+                let ranks = params
+                    .iter()
+                    .map(|(_, px)| {
+                        let xm: Vec<f64> = px
+                            .iter()
+                            .zip(&mask)
+                            .filter(|(_, &keep)| keep)
+                            .map(|(v, _)| *v)
+                            .collect();
+                        xm.iter().all(|v| v.is_finite()).then(|| average_ranks(&xm))
+                    })
+                    .collect();
+                cache.push((mask, ranks));
+                cache.len() - 1
+            }
+        };
         let mut group: Vec<Sensitivity> = params
             .iter()
-            .filter_map(|(p, px)| {
-                spearman(px, my).map(|rho| Sensitivity {
+            .zip(&cache[slot].1)
+            .filter_map(|((p, px), rx)| {
+                let rho = match rx {
+                    Some(rx) => pearson(rx, &ry),
+                    None => spearman(px, my),
+                };
+                rho.map(|rho| Sensitivity {
                     metric: (*m).to_string(),
                     parameter: (*p).to_string(),
                     rho,
@@ -155,6 +201,42 @@ mod tests {
         assert_eq!(r, Some(1.0));
         // Only two finite rows remain.
         assert_eq!(spearman(&[1.0, 2.0, 3.0], &[1.0, f64::NAN, 3.0]), None);
+    }
+
+    #[test]
+    fn ranking_matches_pairwise_spearman_bit_for_bit() {
+        let n = 300;
+        let p1: Vec<f64> = (0..n).map(|i| ((i * 37) % 101) as f64 * 0.01).collect();
+        let mut p2: Vec<f64> = (0..n).map(|i| ((i * 53) % 89) as f64).collect();
+        p2[7] = f64::NAN; // a non-finite parameter takes the pairwise path
+        let m1: Vec<f64> = (0..n)
+            .map(|i| {
+                if i % 50 == 3 {
+                    f64::NAN
+                } else {
+                    p1[i] * p1[i] + ((i * 11) % 7) as f64 * 0.01
+                }
+            })
+            .collect();
+        let m2: Vec<f64> = (0..n)
+            .map(|i| {
+                if i % 50 == 3 {
+                    f64::NAN
+                } else {
+                    -p2[i] + ((i * 13) % 5) as f64
+                }
+            })
+            .collect();
+        let m3: Vec<f64> = (0..n).map(|i| ((i * 17) % 23) as f64).collect();
+        let params: [(&str, &[f64]); 2] = [("p1", &p1), ("p2", &p2)];
+        let metrics: [(&str, &[f64]); 3] = [("m1", &m1), ("m2", &m2), ("m3", &m3)];
+        let ranked = rank_parameters(&params, &metrics);
+        assert_eq!(ranked.len(), 6);
+        for s in &ranked {
+            let x = params.iter().find(|(n, _)| *n == s.parameter).unwrap().1;
+            let y = metrics.iter().find(|(n, _)| *n == s.metric).unwrap().1;
+            assert_eq!(s.rho.to_bits(), spearman(x, y).unwrap().to_bits(), "{s:?}");
+        }
     }
 
     #[test]
