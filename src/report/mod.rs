@@ -2,5 +2,7 @@
 
 pub mod figures;
 pub mod font;
+pub mod histplot;
+pub mod html;
 pub mod output;
 pub mod trajectory;
