@@ -8,9 +8,11 @@
 //! - [`control`]: SRWNNs and the DSC controller with its adaptation laws.
 //! - [`sim`]: the state layout, RK4 with held memories, one run and its metrics.
 //! - [`scenario`]: scenario files, validation with key paths, `--set` overrides.
+//! - [`campaign`]: `[uncertainty]`, `[sampling]` and `[spec]`: which plants a campaign runs.
 //! - [`report`]: CSV, JSON and figures.
 
 pub mod backend;
+pub mod campaign;
 pub mod control;
 pub mod model;
 pub mod real;

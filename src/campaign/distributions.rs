@@ -1,0 +1,541 @@
+//! The distributions of `[uncertainty]` entries (campaign.md, Distributions), each a map
+//! from a unit coordinate u ∈ (0, 1) to a value by its inverse CDF, so that stratified and
+//! quasi-random points keep their structure in parameter space.
+//!
+//! Values carry the unit of the key they randomise (kg for `actual.mass`, H for `actual.l`,
+//! …); `lognormal`'s `mu` and `sigma` are the mean and standard deviation of ln(value).
+//!
+//! The standard normal quantile is Wichura's AS 241 (PPND16, relative accuracy about
+//! 1e-16). The truncated normal is the inverse CDF restricted to [Φ(α), Φ(β)], computed in
+//! log space on the lower side of the standard normal (an interval in the upper tail is
+//! reflected first), with one Newton step on ln Φ in the far tail, so that truncation
+//! points dozens of standard deviations out stay exact instead of collapsing to 0/0.
+
+use std::fmt;
+
+/// ln √(2π).
+const LN_SQRT_2PI: f64 = 0.918_938_533_204_672_8;
+/// 1/√(2π).
+const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
+/// Below this, Φ(x) is evaluated by the continued fraction of the Mills ratio; above −this
+/// and below +this, by its power series.
+const SERIES_LIMIT: f64 = 3.0;
+/// Terms of the Mills-ratio continued fraction (converged to double precision for t ≥ 3).
+const CF_TERMS: usize = 300;
+
+/// One resolved distribution (the `rel` form of `uniform` is resolved against its base
+/// value before it gets here, so every draw of every joint has its own instance).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Distribution {
+    /// U(low, high).
+    Uniform {
+        /// Lower bound.
+        low: f64,
+        /// Upper bound.
+        high: f64,
+    },
+    /// N(mean, sd²).
+    Normal {
+        /// Mean.
+        mean: f64,
+        /// Standard deviation (> 0).
+        sd: f64,
+    },
+    /// N(mean, sd²) restricted to [low, high] (either bound may be infinite).
+    TruncNormal(TruncNormal),
+    /// exp(N(mu, sigma²)).
+    LogNormal {
+        /// Mean of ln(value).
+        mu: f64,
+        /// Standard deviation of ln(value) (> 0).
+        sigma: f64,
+    },
+    /// exp(U(ln low, ln high)), 0 < low < high.
+    LogUniform {
+        /// Lower bound (> 0).
+        low: f64,
+        /// Upper bound.
+        high: f64,
+    },
+}
+
+impl Distribution {
+    /// The value at unit coordinate `u` ∈ (0, 1) (the inverse CDF).
+    pub fn quantile(&self, u: f64) -> f64 {
+        debug_assert!(u > 0.0 && u < 1.0, "unit coordinate {u} outside (0, 1)");
+        match self {
+            Distribution::Uniform { low, high } => low + u * (high - low),
+            Distribution::Normal { mean, sd } => mean + sd * norm_quantile(u),
+            Distribution::TruncNormal(t) => t.quantile(u),
+            Distribution::LogNormal { mu, sigma } => (mu + sigma * norm_quantile(u)).exp(),
+            Distribution::LogUniform { low, high } => {
+                let (a, b) = (low.ln(), high.ln());
+                (a + u * (b - a)).exp().clamp(*low, *high)
+            }
+        }
+    }
+
+    /// The mean, in closed form (used by tests and reports).
+    pub fn mean(&self) -> f64 {
+        match self {
+            Distribution::Uniform { low, high } => 0.5 * (low + high),
+            Distribution::Normal { mean, .. } => *mean,
+            Distribution::TruncNormal(t) => t.moments().0,
+            Distribution::LogNormal { mu, sigma } => (mu + 0.5 * sigma * sigma).exp(),
+            Distribution::LogUniform { low, high } => (high - low) / (high.ln() - low.ln()),
+        }
+    }
+
+    /// The variance, in closed form.
+    pub fn variance(&self) -> f64 {
+        match self {
+            Distribution::Uniform { low, high } => (high - low).powi(2) / 12.0,
+            Distribution::Normal { sd, .. } => sd * sd,
+            Distribution::TruncNormal(t) => t.moments().1,
+            Distribution::LogNormal { mu, sigma } => {
+                let s2 = sigma * sigma;
+                s2.exp_m1() * (2.0 * mu + s2).exp()
+            }
+            Distribution::LogUniform { low, high } => {
+                let l = high.ln() - low.ln();
+                let m = (high - low) / l;
+                (high * high - low * low) / (2.0 * l) - m * m
+            }
+        }
+    }
+
+    /// The name used in scenario files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Distribution::Uniform { .. } => "uniform",
+            Distribution::Normal { .. } => "normal",
+            Distribution::TruncNormal(_) => "truncnormal",
+            Distribution::LogNormal { .. } => "lognormal",
+            Distribution::LogUniform { .. } => "loguniform",
+        }
+    }
+}
+
+impl fmt::Display for Distribution {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Distribution::Uniform { low, high } => write!(f, "uniform({low}, {high})"),
+            Distribution::Normal { mean, sd } => write!(f, "normal(mean {mean}, sd {sd})"),
+            Distribution::TruncNormal(t) => write!(
+                f,
+                "truncnormal(mean {}, sd {}, [{}, {}])",
+                t.mean, t.sd, t.low, t.high
+            ),
+            Distribution::LogNormal { mu, sigma } => {
+                write!(f, "lognormal(mu {mu}, sigma {sigma})")
+            }
+            Distribution::LogUniform { low, high } => write!(f, "loguniform({low}, {high})"),
+        }
+    }
+}
+
+/// A normal distribution truncated to [low, high], with the constants of its inverse CDF.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TruncNormal {
+    /// Mean of the untruncated normal.
+    pub mean: f64,
+    /// Standard deviation of the untruncated normal (> 0).
+    pub sd: f64,
+    /// Lower truncation point (may be −∞).
+    pub low: f64,
+    /// Upper truncation point (may be +∞).
+    pub high: f64,
+    /// Sampling works on −Z (the interval lies in the upper half).
+    reflect: bool,
+    /// Standardised bounds after reflection, a < b, a < 0.
+    a: f64,
+    b: f64,
+    /// ln Φ(a), ln Φ(b).
+    log_pa: f64,
+    log_pb: f64,
+}
+
+impl TruncNormal {
+    /// Builds the distribution; `Err` with a reason when the interval is empty or carries
+    /// no probability in double precision.
+    pub fn new(mean: f64, sd: f64, low: f64, high: f64) -> Result<Self, String> {
+        if !(sd > 0.0 && sd.is_finite()) {
+            return Err(format!("sd must be positive (got {sd})"));
+        }
+        if !(low < high) {
+            return Err(format!(
+                "low must be below high (low = {low}, high = {high})"
+            ));
+        }
+        let alpha = (low - mean) / sd;
+        let beta = (high - mean) / sd;
+        let reflect = alpha > -beta;
+        let (a, b) = if reflect {
+            (-beta, -alpha)
+        } else {
+            (alpha, beta)
+        };
+        let log_pa = log_norm_cdf(a);
+        let log_pb = log_norm_cdf(b);
+        // The mass Φ(b) − Φ(a) relative to Φ(b).
+        let frac = -(log_pa - log_pb).exp_m1();
+        if !(frac > 0.0) || !log_pb.is_finite() {
+            return Err(format!(
+                "the interval [{low}, {high}] carries no probability of N({mean}, {sd}²) in double precision"
+            ));
+        }
+        Ok(Self {
+            mean,
+            sd,
+            low,
+            high,
+            reflect,
+            a,
+            b,
+            log_pa,
+            log_pb,
+        })
+    }
+
+    /// Inverse CDF at `u` ∈ (0, 1).
+    pub fn quantile(&self, u: f64) -> f64 {
+        // p = Φ(a) + w (Φ(b) − Φ(a)) with w = u, or w = 1 − u when reflected (so that the
+        // value still increases with u): ln p = ln Φ(b) + ln(1 − (1 − w)(1 − Φ(a)/Φ(b))).
+        let ratio = (self.log_pa - self.log_pb).exp();
+        let lp = if self.reflect {
+            self.log_pb + (-u * (1.0 - ratio)).ln_1p()
+        } else {
+            self.log_pb + (u + (1.0 - u) * ratio).ln()
+        };
+        let mut z = norm_quantile_log(lp);
+        if z < -5.0 {
+            // One Newton step on ln Φ(z) = lp (d/dz ln Φ = φ/Φ = 1/R(−z)).
+            z -= (log_norm_cdf(z) - lp) * mills(-z);
+        }
+        // Rounding may leave z an ulp outside its own support.
+        let z = z.clamp(self.a, self.b);
+        let z = if self.reflect { -z } else { z };
+        (self.mean + self.sd * z).clamp(self.low, self.high)
+    }
+
+    /// Mean and variance in closed form.
+    pub fn moments(&self) -> (f64, f64) {
+        let alpha = (self.low - self.mean) / self.sd;
+        let beta = (self.high - self.mean) / self.sd;
+        let (pa, pb) = (norm_pdf(alpha), norm_pdf(beta));
+        let z = if self.reflect {
+            norm_cdf(-alpha) - norm_cdf(-beta)
+        } else {
+            norm_cdf(beta) - norm_cdf(alpha)
+        };
+        let ta = if alpha.is_finite() { alpha * pa } else { 0.0 };
+        let tb = if beta.is_finite() { beta * pb } else { 0.0 };
+        let d = (pa - pb) / z;
+        let mean = self.mean + self.sd * d;
+        let var = self.sd * self.sd * (1.0 + (ta - tb) / z - d * d);
+        (mean, var)
+    }
+}
+
+/// Standard normal density φ(x).
+pub fn norm_pdf(x: f64) -> f64 {
+    INV_SQRT_2PI * (-0.5 * x * x).exp()
+}
+
+/// Mills ratio R(t) = Φ(−t)/φ(t) for t ≥ 3, by Laplace's continued fraction
+/// 1/(t + 1/(t + 2/(t + 3/(t + …)))), evaluated backwards.
+fn mills(t: f64) -> f64 {
+    if t < SERIES_LIMIT {
+        return norm_cdf(-t) / norm_pdf(t);
+    }
+    let mut f = t;
+    for n in (1..=CF_TERMS).rev() {
+        f = t + n as f64 / f;
+    }
+    1.0 / f
+}
+
+/// Φ(x) − 1/2 = φ(x) Σ x^(2n+1)/(2n+1)!!, for |x| ≤ 3.
+fn cdf_series(x: f64) -> f64 {
+    let x2 = x * x;
+    let mut term = x;
+    let mut sum = x;
+    for n in 1..400 {
+        term *= x2 / (2 * n + 1) as f64;
+        sum += term;
+        if term.abs() <= 1e-17 * sum.abs() {
+            break;
+        }
+    }
+    0.5 + norm_pdf(x) * sum
+}
+
+/// Standard normal CDF Φ(x), relative accuracy about 1e-14 or better, no underflow above
+/// x ≈ −38.
+pub fn norm_cdf(x: f64) -> f64 {
+    if x.is_nan() {
+        return f64::NAN;
+    }
+    if x < -SERIES_LIMIT {
+        if x == f64::NEG_INFINITY {
+            return 0.0;
+        }
+        norm_pdf(x) * mills(-x)
+    } else if x > SERIES_LIMIT {
+        if x == f64::INFINITY {
+            return 1.0;
+        }
+        1.0 - norm_pdf(x) * mills(x)
+    } else {
+        cdf_series(x)
+    }
+}
+
+/// ln Φ(x), finite for every finite x (no underflow in the lower tail).
+pub fn log_norm_cdf(x: f64) -> f64 {
+    if x < -SERIES_LIMIT {
+        if x == f64::NEG_INFINITY {
+            return f64::NEG_INFINITY;
+        }
+        -0.5 * x * x - LN_SQRT_2PI + mills(-x).ln()
+    } else if x > SERIES_LIMIT {
+        if x == f64::INFINITY {
+            return 0.0;
+        }
+        (-norm_pdf(x) * mills(x)).ln_1p()
+    } else {
+        cdf_series(x).ln()
+    }
+}
+
+/// AS 241 for |q| ≤ 0.425, q = p − 1/2.
+fn as241_central(q: f64) -> f64 {
+    let r = 0.180625 - q * q;
+    q * (((((((r * 2509.080_928_730_122_7 + 33430.575_583_588_13) * r + 67265.770_927_008_7)
+        * r
+        + 45921.953_931_549_87)
+        * r
+        + 13731.693_765_509_461)
+        * r
+        + 1971.590_950_306_551_4)
+        * r
+        + 133.141_667_891_784_38)
+        * r
+        + 3.387_132_872_796_366_5)
+        / (((((((r * 5226.495_278_852_854 + 28729.085_735_721_943) * r + 39307.895_800_092_71)
+            * r
+            + 21213.794_301_586_597)
+            * r
+            + 5394.196_021_424_751)
+            * r
+            + 687.187_007_492_057_9)
+            * r
+            + 42.313_330_701_600_91)
+            * r
+            + 1.0)
+}
+
+/// AS 241 in the tails: r = √(−ln m), m = min(p, 1 − p) < 0.075; returns |z|.
+fn as241_tail(r: f64) -> f64 {
+    if r <= 5.0 {
+        let r = r - 1.6;
+        (((((((r * 7.745_450_142_783_414e-4 + 0.022_723_844_989_269_184) * r
+            + 0.241_780_725_177_450_6)
+            * r
+            + 1.270_458_252_452_368_4)
+            * r
+            + 3.647_848_324_763_204_5)
+            * r
+            + 5.769_497_221_460_691)
+            * r
+            + 4.630_337_846_156_546)
+            * r
+            + 1.423_437_110_749_683_5)
+            / (((((((r * 1.050_750_071_644_416_8e-9 + 5.475_938_084_995_345e-4) * r
+                + 0.015_198_666_563_616_457)
+                * r
+                + 0.148_103_976_427_480_07)
+                * r
+                + 0.689_767_334_985_1)
+                * r
+                + 1.676_384_830_183_803_8)
+                * r
+                + 2.053_191_626_637_759)
+                * r
+                + 1.0)
+    } else {
+        let r = r - 5.0;
+        (((((((r * 2.010_334_399_292_288_1e-7 + 2.711_555_568_743_487_6e-5) * r
+            + 0.001_242_660_947_388_078_4)
+            * r
+            + 0.026_532_189_526_576_124)
+            * r
+            + 0.296_560_571_828_504_87)
+            * r
+            + 1.784_826_539_917_291_3)
+            * r
+            + 5.463_784_911_164_114)
+            * r
+            + 6.657_904_643_501_103)
+            / (((((((r * 2.044_263_103_389_939_7e-15 + 1.421_511_758_316_446e-7) * r
+                + 1.846_318_317_510_054_8e-5)
+                * r
+                + 7.868_691_311_456_133e-4)
+                * r
+                + 0.014_875_361_290_850_615)
+                * r
+                + 0.136_929_880_922_735_8)
+                * r
+                + 0.599_832_206_555_888)
+                * r
+                + 1.0)
+    }
+}
+
+/// Standard normal quantile Φ⁻¹(p), p ∈ (0, 1) (Wichura 1988, AS 241).
+pub fn norm_quantile(p: f64) -> f64 {
+    let q = p - 0.5;
+    if q.abs() <= 0.425 {
+        return as241_central(q);
+    }
+    let m = if q < 0.0 { p } else { 1.0 - p };
+    let z = as241_tail((-m.ln()).sqrt());
+    if q < 0.0 {
+        -z
+    } else {
+        z
+    }
+}
+
+/// Φ⁻¹(exp(lp)) for a lower-tail log-probability lp < 0, exact where exp(lp) underflows.
+pub fn norm_quantile_log(lp: f64) -> f64 {
+    let p = lp.exp();
+    let q = p - 0.5;
+    if q.abs() <= 0.425 {
+        as241_central(q)
+    } else if q < 0.0 {
+        -as241_tail((-lp).sqrt())
+    } else {
+        // 1 − p = −expm1(lp), accurate near p = 1.
+        as241_tail((-(-lp.exp_m1()).ln()).sqrt())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn assert_rel(what: &str, got: f64, want: f64, tol: f64) {
+        let rel = ((got - want) / want).abs();
+        assert!(
+            rel <= tol,
+            "{what}: got {got:.17e}, want {want:.17e}, relative error {rel:.2e} > {tol:.0e}"
+        );
+    }
+
+    #[test]
+    fn quantile_matches_reference_values() {
+        const TOL: f64 = 1e-14;
+        for (p, z) in [
+            (0.975, 1.959_963_984_540_054),
+            (0.9, 1.281_551_565_544_600_4),
+            (0.995, 2.575_829_303_548_900_4),
+            (1e-10, -6.361_340_902_404_056),
+        ] {
+            assert_rel(&format!("Φ⁻¹({p})"), norm_quantile(p), z, TOL);
+        }
+        assert_eq!(norm_quantile(0.5), 0.0);
+    }
+
+    #[test]
+    fn cdf_matches_reference_values() {
+        const TOL: f64 = 1e-13;
+        for (x, p) in [
+            (-1.0, 0.158_655_253_931_457_05),
+            (-2.0, 0.022_750_131_948_179_21),
+            (-3.0, 0.001_349_898_031_630_094_6),
+            (-5.0, 2.866_515_718_791_939e-7),
+            (-10.0, 7.619_853_024_160_527e-24),
+        ] {
+            assert_rel(&format!("Φ({x})"), norm_cdf(x), p, TOL);
+            let upper = norm_cdf(-x);
+            assert!(
+                (upper - (1.0 - p)).abs() <= 2e-16,
+                "Φ({}) = {upper:.17e}, want {:.17e}",
+                -x,
+                1.0 - p
+            );
+        }
+    }
+
+    #[test]
+    fn series_and_continued_fraction_agree_at_the_crossover() {
+        const TOL: f64 = 1e-13;
+        for x in [-2.0, -2.5, -3.0] {
+            let t: f64 = -x;
+            let mut f = t;
+            for n in (1..=CF_TERMS).rev() {
+                f = t + n as f64 / f;
+            }
+            let cf = norm_pdf(x) / f;
+            assert_rel(&format!("Φ({x}) series vs CF"), cdf_series(x), cf, TOL);
+        }
+    }
+
+    #[test]
+    fn quantile_inverts_cdf_across_the_range() {
+        // dp/p = |z| dz: a relative error of 1e-15 in z allows about 1e-15·z² in p.
+        let mut p = 1e-300_f64;
+        while p < 0.5 {
+            let z = norm_quantile(p);
+            let tol = 1e-13_f64.max(2e-15 * z * z);
+            assert_rel(&format!("Φ(Φ⁻¹({p:e}))"), norm_cdf(z), p, tol);
+            let zl = norm_quantile_log(p.ln());
+            assert_rel(&format!("log form at {p:e}"), zl, z, 1e-14);
+            if p > 1e-15 {
+                // 1 − p is exact only to 2⁻⁵³, which moves z by about 1e-16/φ(z).
+                let sym = -norm_quantile(1.0 - p);
+                assert!(
+                    (sym - z).abs() <= 1e-14 + 2e-16 / norm_pdf(z),
+                    "symmetry at {p:e}: {sym} vs {z}"
+                );
+            }
+            p *= 3.7;
+        }
+    }
+
+    #[test]
+    fn far_tail_truncation_stays_inside_and_ordered() {
+        // [40 sd, 41 sd] above the mean: Φ(40) = 1 in double precision.
+        let t = TruncNormal::new(0.0, 1.0, 40.0, 41.0).unwrap();
+        let mut last = 0.0;
+        for i in 1..1000 {
+            let u = i as f64 / 1000.0;
+            let x = t.quantile(u);
+            assert!((40.0..=41.0).contains(&x), "u = {u}: {x} outside [40, 41]");
+            assert!(x >= last, "quantile not monotone at u = {u}: {x} < {last}");
+            last = x;
+        }
+        // The median of the exponential-like tail: about 40 + ln 2 / 40.
+        let med = t.quantile(0.5);
+        assert!(
+            (med - (40.0 + std::f64::consts::LN_2 / 40.0)).abs() < 1e-3,
+            "median {med}"
+        );
+        // Ln-space CDF at the median recovers u = 1/2.
+        let above = (log_norm_cdf(-med) - log_norm_cdf(-40.0)).exp();
+        assert!((above - 0.5).abs() < 1e-3, "mass above the median {above}");
+        // The same interval below the mean mirrors it.
+        let m = TruncNormal::new(0.0, 1.0, -41.0, -40.0).unwrap();
+        for u in [1e-9, 0.3, 0.5, 0.9] {
+            let (x, y) = (t.quantile(u), m.quantile(1.0 - u));
+            assert!((x + y).abs() < 1e-9, "u = {u}: {x} vs −{y}");
+        }
+    }
+
+    #[test]
+    fn truncnormal_rejects_empty_intervals() {
+        assert!(TruncNormal::new(0.0, 1.0, 1.0, 1.0).is_err());
+        assert!(TruncNormal::new(0.0, 0.0, 0.0, 1.0).is_err());
+    }
+}

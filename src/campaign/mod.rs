@@ -1,0 +1,228 @@
+//! Campaign planning: which plants a Monte Carlo campaign runs (campaign.md, `[uncertainty]`,
+//! `[sampling]`, `[spec]`, Determinism and shards).
+//!
+//! [`CampaignPlan::from_scenario`] validates the three tables once; afterwards plant k's
+//! sampled values are a pure function of (scenario, seed, k) — and of the number of plants
+//! for `lhs` — and [`CampaignPlan::plant`] turns them into [`RunParams`] by writing them into
+//! a copy of the scenario's TOML tree and validating it exactly like a file.
+//!
+//! - [`distributions`]: inverse-CDF maps from u ∈ (0, 1) to values.
+//! - [`sampling`]: unit points (`random`, `lhs`, `sobol`).
+//! - [`uncertainty`]: the key-path registry and `[uncertainty]` entries.
+//! - [`spec`]: pass/fail thresholds.
+
+pub mod distributions;
+pub mod sampling;
+pub mod spec;
+pub mod uncertainty;
+
+pub use distributions::Distribution;
+pub use sampling::{Method, Sampler};
+pub use spec::{Metric, Spec, Threshold};
+pub use uncertainty::Param;
+
+use crate::model::params::RunParams;
+use crate::scenario::load::{kind, run_params, Scenario};
+use crate::scenario::{overrides, ScenarioError};
+use toml::Value;
+
+/// A validated campaign: the randomised parameters, the sampler and the spec.
+#[derive(Clone, Debug)]
+pub struct CampaignPlan {
+    params: Vec<Param>,
+    /// Offset of each parameter's first coordinate.
+    offsets: Vec<usize>,
+    sampler: Sampler,
+    method: Method,
+    plants: usize,
+    seed: u64,
+    spec: Spec,
+}
+
+impl CampaignPlan {
+    /// Validates `[uncertainty]`, `[sampling]` and `[spec]` of `s`.
+    ///
+    /// `[sampling]`: `plants` (required, integer > 0; `--plants N` is
+    /// `--set sampling.plants=N`), `seed` (integer ≥ 0, default 0), `method`
+    /// (`"random"` default, `"lhs"`, `"sobol"`).
+    pub fn from_scenario(s: &Scenario) -> Result<CampaignPlan, ScenarioError> {
+        let (plants, seed, method) = parse_sampling(s.sampling.as_ref())?;
+        let params = uncertainty::parse(s.uncertainty.as_ref(), &s.run)?;
+        let mut offsets = Vec::with_capacity(params.len());
+        let mut dims = 0;
+        for p in &params {
+            offsets.push(dims);
+            dims += p.draws();
+        }
+        let sampler = Sampler::new(method, seed, plants, dims)
+            .map_err(|r| ScenarioError::new("sampling.method", r))?;
+        let spec = Spec::parse(s.spec.as_ref())?;
+        Ok(CampaignPlan {
+            params,
+            offsets,
+            sampler,
+            method,
+            plants,
+            seed,
+            spec,
+        })
+    }
+
+    /// Number of plants N.
+    pub fn plants(&self) -> usize {
+        self.plants
+    }
+
+    /// The seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// The sampling method.
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    /// The randomised keys, in the order of `[uncertainty]`.
+    pub fn params(&self) -> &[Param] {
+        &self.params
+    }
+
+    /// Number of drawn scalars d (= number of columns).
+    pub fn dims(&self) -> usize {
+        self.sampler.dims()
+    }
+
+    /// The sampled-parameter column names, in order (`actual.mass_1`, …, `simulation.disturbance_scale`).
+    pub fn columns(&self) -> Vec<String> {
+        self.params
+            .iter()
+            .flat_map(|p| p.columns.iter().cloned())
+            .collect()
+    }
+
+    /// Plant k's unit point u ∈ (0, 1)^d.
+    ///
+    /// # Panics
+    /// If k ≥ plants.
+    pub fn unit_point(&self, k: usize) -> Vec<f64> {
+        self.sampler.point(k)
+    }
+
+    /// Plant k's sampled values, one per column, in the keys' units.
+    ///
+    /// # Panics
+    /// If k ≥ plants.
+    pub fn sample(&self, k: usize) -> Vec<f64> {
+        let u = self.sampler.point(k);
+        let mut out = Vec::with_capacity(u.len());
+        for (p, &off) in self.params.iter().zip(&self.offsets) {
+            for (i, d) in p.dists.iter().enumerate() {
+                out.push(d.quantile(u[off + i]));
+            }
+        }
+        out
+    }
+
+    /// Writes `values` (one per column, as from [`sample`](Self::sample) or a plants.csv row)
+    /// into a copy of `source` (a scenario's TOML tree) and validates the result.
+    pub fn apply(&self, source: &toml::Table, values: &[f64]) -> Result<RunParams, ScenarioError> {
+        assert_eq!(values.len(), self.dims(), "one value per column");
+        let mut tree = source.clone();
+        for (p, &off) in self.params.iter().zip(&self.offsets) {
+            overrides::apply(&mut tree, &p.path, p.value(&values[off..off + p.draws()]))?;
+        }
+        run_params(&tree)
+    }
+
+    /// Plant k: its sampled values and its validated run parameters. An invalid sampled
+    /// plant (e.g. a normal draw below zero, or t_settle drawn past t_end) is an error
+    /// naming the key, with the plant in the reason.
+    ///
+    /// # Panics
+    /// If k ≥ plants.
+    pub fn plant(&self, s: &Scenario, k: usize) -> Result<(Vec<f64>, RunParams), ScenarioError> {
+        let values = self.sample(k);
+        let run = self
+            .apply(&s.source, &values)
+            .map_err(|e| ScenarioError::new(e.key, format!("{} (sampled plant {k})", e.reason)))?;
+        Ok((values, run))
+    }
+
+    /// The pass/fail thresholds.
+    pub fn spec(&self) -> &Spec {
+        &self.spec
+    }
+}
+
+fn parse_sampling(t: Option<&toml::Table>) -> Result<(usize, u64, Method), ScenarioError> {
+    const KEYS: &str = "plants, seed, method";
+    let get = |k: &str| t.and_then(|t| t.get(k));
+    if let Some(t) = t {
+        for k in t.keys() {
+            if !["plants", "seed", "method"].contains(&k.as_str()) {
+                return Err(ScenarioError::new(
+                    format!("sampling.{k}"),
+                    format!("unknown key (expected one of: {KEYS})"),
+                ));
+            }
+        }
+    }
+    let integer = |k: &str, v: &Value| -> Result<i64, ScenarioError> {
+        match v {
+            Value::Integer(i) => Ok(*i),
+            // `1e6` is a float in TOML; accept it when it is a whole number.
+            Value::Float(f) if f.fract() == 0.0 && f.abs() < 9.0e15 => Ok(*f as i64),
+            other => Err(ScenarioError::new(
+                format!("sampling.{k}"),
+                format!("expected an integer, got {}", kind(other)),
+            )),
+        }
+    };
+    let plants = match get("plants") {
+        None => {
+            return Err(ScenarioError::new(
+                "sampling.plants",
+                "required: the number of plants ([sampling] plants = N, or --plants N)",
+            ))
+        }
+        Some(v) => {
+            let n = integer("plants", v)?;
+            if n <= 0 {
+                return Err(ScenarioError::new(
+                    "sampling.plants",
+                    format!("must be a positive integer (got {n})"),
+                ));
+            }
+            usize::try_from(n).map_err(|_| ScenarioError::new("sampling.plants", "too large"))?
+        }
+    };
+    let seed = match get("seed") {
+        None => 0,
+        Some(v) => {
+            let s = integer("seed", v)?;
+            u64::try_from(s).map_err(|_| {
+                ScenarioError::new(
+                    "sampling.seed",
+                    format!("must be a non-negative integer (got {s})"),
+                )
+            })?
+        }
+    };
+    let method = match get("method") {
+        None => Method::Random,
+        Some(Value::String(m)) => m
+            .parse()
+            .map_err(|r: String| ScenarioError::new("sampling.method", r))?,
+        Some(other) => {
+            return Err(ScenarioError::new(
+                "sampling.method",
+                format!(
+                    "expected \"random\", \"lhs\" or \"sobol\", got {}",
+                    kind(other)
+                ),
+            ))
+        }
+    };
+    Ok((plants, seed, method))
+}
