@@ -47,6 +47,9 @@ impl Backend for CpuBackend {
     fn precision(&self) -> Precision {
         self.precision
     }
+    fn preferred_chunk(&self) -> usize {
+        32 * self.threads()
+    }
     fn run_chunk(&self, plants: &[RunParams]) -> Result<Vec<RunMetrics>, BackendError> {
         Ok(self.pool.install(|| {
             plants

@@ -66,6 +66,11 @@ pub trait Backend: Send + Sync {
     fn device(&self) -> String;
     /// Precision of the integration.
     fn precision(&self) -> Precision;
+    /// Plants per campaign chunk that keep this backend busy (a chunk is also the unit of
+    /// `--resume`).
+    fn preferred_chunk(&self) -> usize {
+        256
+    }
     /// Simulates each plant from t = 0 to its T; metrics in the same order as `plants`.
     fn run_chunk(&self, plants: &[RunParams]) -> Result<Vec<RunMetrics>, BackendError>;
     /// Simulates one plant with a trace of every `trace_every`-th sample.

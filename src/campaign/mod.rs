@@ -10,10 +10,18 @@
 //! - [`sampling`]: unit points (`random`, `lhs`, `sobol`).
 //! - [`uncertainty`]: the key-path registry and `[uncertainty]` entries.
 //! - [`spec`]: pass/fail thresholds.
+//! - [`shard`]: plant ranges of shards.
+//! - [`table`]: the rows of `plants.csv`.
+//! - [`engine`]: chunks, resume, `run` and `merge`.
+//! - [`aggregate`]: `plants.csv` → `summary.json`, `histograms/`, `report.html`.
 
+pub mod aggregate;
 pub mod distributions;
+pub mod engine;
 pub mod sampling;
+pub mod shard;
 pub mod spec;
+pub mod table;
 pub mod uncertainty;
 
 pub use distributions::Distribution;

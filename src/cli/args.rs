@@ -19,6 +19,12 @@ pub struct Cli {
 pub enum Command {
     /// One plant (the scenario's actual values) with its full trajectory and figures.
     Simulate(SimulateArgs),
+    /// A Monte Carlo campaign over the scenario's [uncertainty].
+    Run(RunArgs),
+    /// Combine the outputs of the shards of one campaign.
+    Merge(MergeArgs),
+    /// Re-simulate one plant of a campaign with its full trajectory and figures.
+    Replay(ReplayArgs),
     /// Plant-steps per second of each backend.
     Bench(BenchArgs),
 }
@@ -102,4 +108,79 @@ pub struct BenchArgs {
     /// Print a JSON array of rows instead of a table.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `edfj-mc run`.
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// Scenario and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Number of plants (same as `--set sampling.plants=N`).
+    #[arg(long)]
+    pub plants: Option<usize>,
+    /// Sampling seed (same as `--set sampling.seed=S`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Run shard s of S (plants ⌊sN/S⌋..⌊(s+1)N/S⌋); default from SLURM_ARRAY_TASK_ID and
+    /// SLURM_ARRAY_TASK_COUNT when both are set, else the whole campaign.
+    #[arg(long, value_name = "s/S")]
+    pub shard: Option<String>,
+    /// Overwrite an output directory that holds results or an interrupted run.
+    #[arg(long)]
+    pub force: bool,
+    /// Continue an interrupted run in --out, keeping its finished chunks.
+    #[arg(long)]
+    pub resume: bool,
+    /// Plants per chunk (the unit of progress and of --resume; default: the backend's).
+    #[arg(long)]
+    pub chunk: Option<usize>,
+    /// Backend selection.
+    #[command(flatten)]
+    pub backend: BackendArgs,
+}
+
+/// `edfj-mc merge`.
+#[derive(clap::Args, Debug)]
+pub struct MergeArgs {
+    /// Output directories of the shards.
+    #[arg(required = true)]
+    pub shards: Vec<PathBuf>,
+    /// Output directory of the merged campaign.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Overwrite an output directory that already holds results.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `edfj-mc replay`.
+#[derive(clap::Args, Debug)]
+pub struct ReplayArgs {
+    /// Output directory of a campaign (or of one of its shards).
+    pub campaign: PathBuf,
+    /// Plant index k.
+    #[arg(long)]
+    pub plant: usize,
+    /// Output directory for the plant's trajectory, metrics and figures.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Record every N-th sample (default: one row per millisecond).
+    #[arg(long)]
+    pub trace_every: Option<usize>,
+    /// Overwrite an output directory that already holds results.
+    #[arg(long)]
+    pub force: bool,
+    /// Backend (default: the campaign's backend and precision).
+    #[arg(long, value_enum)]
+    pub backend: Option<BackendKind>,
+    /// Precision of the CPU backend (default: the campaign's).
+    #[arg(long)]
+    pub precision: Option<String>,
+    /// GPU adapter (substring of its name).
+    #[arg(long)]
+    pub adapter: Option<String>,
 }

@@ -42,6 +42,19 @@ impl CliError {
     }
 }
 
+impl From<crate::campaign::engine::CampaignError> for CliError {
+    fn from(e: crate::campaign::engine::CampaignError) -> Self {
+        use crate::campaign::engine::CampaignError as C;
+        match e {
+            C::Scenario(s) => CliError::Scenario(s),
+            C::Output(o) => CliError::Output(o),
+            C::BadInput(m) | C::Mismatch(m) => CliError::BadInput(m),
+            C::Backend(b) => CliError::Backend(b),
+            C::Io(p, e) => CliError::Io(p, e),
+        }
+    }
+}
+
 /// Wraps an I/O error with its path.
 pub fn io_err(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> CliError {
     let p = path.into();
@@ -52,6 +65,9 @@ pub fn io_err(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> CliErr
 pub fn run(cli: args::Cli) -> Result<(), CliError> {
     match cli.command {
         args::Command::Simulate(a) => commands::simulate::run(a),
+        args::Command::Run(a) => commands::run::run(a),
+        args::Command::Merge(a) => commands::merge::run(a),
+        args::Command::Replay(a) => commands::replay::run(a),
         args::Command::Bench(a) => commands::bench::run(a),
     }
 }

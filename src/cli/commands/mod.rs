@@ -1,13 +1,15 @@
 //! One module per command, plus what they share: backend selection and manifests.
 
 pub mod bench;
+pub mod merge;
+pub mod replay;
+pub mod run;
 pub mod simulate;
 
 use super::args::{BackendArgs, BackendKind};
 use super::CliError;
 use crate::backend::cpu::CpuBackend;
 use crate::backend::{Backend, Precision};
-use sha2::{Digest, Sha256};
 
 /// Builds the backend a command asked for. `auto` takes a hardware GPU when there is one
 /// and the CPU otherwise (a CPU Vulkan device such as lavapipe is never chosen by `auto`).
@@ -64,9 +66,4 @@ pub fn gpu_backend(
     ))
 }
 
-/// SHA-256 of the resolved scenario (after overrides), hex encoded.
-pub fn scenario_hash(source: &toml::Table) -> String {
-    let text = toml::to_string(source).unwrap_or_default();
-    let digest = Sha256::digest(text.as_bytes());
-    digest.iter().map(|b| format!("{b:02x}")).collect()
-}
+pub use crate::campaign::engine::scenario_hash;

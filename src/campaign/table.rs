@@ -1,0 +1,182 @@
+//! The rows of `plants.csv`: one per plant, `plant`, every sampled parameter, the 15 metric
+//! columns `e_max_1` … `i_max_3`, `diverged`, `t_diverged` and `pass`.
+//!
+//! Numbers are written in Rust's shortest round-trip form, so parsing a row gives back the
+//! exact `f64` values; the metrics of a diverged plant are left blank (they describe a
+//! trajectory cut short and must not enter error statistics), and `pass` is blank when the
+//! scenario has no `[spec]`.
+
+use crate::sim::metrics::RunMetrics;
+use std::fmt::Write as _;
+
+/// Metric names in column order.
+pub const METRICS: [&str; 5] = ["e_max", "e_ult", "e_rms", "u_max", "i_max"];
+/// Units of [`METRICS`].
+pub const METRIC_UNITS: [&str; 5] = ["rad", "rad", "rad", "V", "A"];
+
+/// The 15 metric column names.
+pub fn metric_columns() -> Vec<String> {
+    METRICS
+        .iter()
+        .flat_map(|m| (1..=3).map(move |j| format!("{m}_{j}")))
+        .collect()
+}
+
+/// The unit of metric column `c` (0..15).
+pub fn metric_unit(c: usize) -> &'static str {
+    METRIC_UNITS[c / 3]
+}
+
+/// The header of `plants.csv` for these sampled columns.
+pub fn header(param_columns: &[String]) -> String {
+    let mut cols = vec!["plant".to_string()];
+    cols.extend(param_columns.iter().cloned());
+    cols.extend(metric_columns());
+    cols.extend(["diverged", "t_diverged", "pass"].map(String::from));
+    cols.join(",")
+}
+
+/// The 15 metric values of a run, in column order.
+pub fn metric_values(m: &RunMetrics) -> [f64; 15] {
+    let mut v = [0.0; 15];
+    for (k, arr) in [&m.e_max, &m.e_ult, &m.e_rms, &m.u_max, &m.i_max]
+        .iter()
+        .enumerate()
+    {
+        v[3 * k..3 * k + 3].copy_from_slice(&arr[..]);
+    }
+    v
+}
+
+/// One CSV line (with its newline).
+pub fn row(plant: usize, params: &[f64], m: &RunMetrics, pass: Option<bool>) -> String {
+    let mut s = String::with_capacity(512);
+    let _ = write!(s, "{plant}");
+    for v in params {
+        let _ = write!(s, ",{v:?}");
+    }
+    for v in metric_values(m) {
+        if m.diverged {
+            s.push(',');
+        } else {
+            let _ = write!(s, ",{v:?}");
+        }
+    }
+    let _ = write!(s, ",{}", m.diverged);
+    match m.t_diverged {
+        Some(t) => {
+            let _ = write!(s, ",{t:?}");
+        }
+        None => s.push(','),
+    }
+    match pass {
+        Some(p) => {
+            let _ = write!(s, ",{p}");
+        }
+        None => s.push(','),
+    }
+    s.push('\n');
+    s
+}
+
+/// A parsed row.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    /// Plant index.
+    pub plant: usize,
+    /// Sampled parameters.
+    pub params: Vec<f64>,
+    /// The 15 metrics (NaN where blank).
+    pub metrics: [f64; 15],
+    /// Diverged.
+    pub diverged: bool,
+    /// Time of divergence (s).
+    pub t_diverged: Option<f64>,
+    /// Pass against the spec (None without a spec).
+    pub pass: Option<bool>,
+}
+
+fn num(field: &str, what: &str) -> Result<f64, String> {
+    if field.is_empty() {
+        Ok(f64::NAN)
+    } else {
+        field
+            .parse()
+            .map_err(|_| format!("{what}: `{field}` is not a number"))
+    }
+}
+
+/// Parses one line written by [`row`] for a table of `n_params` sampled columns.
+pub fn parse_row(line: &str, n_params: usize) -> Result<Row, String> {
+    let f: Vec<&str> = line.trim_end_matches(['\n', '\r']).split(',').collect();
+    let expected = 1 + n_params + 15 + 3;
+    if f.len() != expected {
+        return Err(format!("expected {expected} fields, found {}", f.len()));
+    }
+    let plant = f[0]
+        .parse()
+        .map_err(|_| format!("plant index `{}` is not an integer", f[0]))?;
+    let params = f[1..1 + n_params]
+        .iter()
+        .map(|v| num(v, "parameter"))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut metrics = [f64::NAN; 15];
+    for (k, v) in f[1 + n_params..1 + n_params + 15].iter().enumerate() {
+        metrics[k] = num(v, "metric")?;
+    }
+    let b = |s: &str, what: &str| -> Result<Option<bool>, String> {
+        match s {
+            "true" => Ok(Some(true)),
+            "false" => Ok(Some(false)),
+            "" => Ok(None),
+            _ => Err(format!("{what}: `{s}` is not true/false")),
+        }
+    };
+    let o = 1 + n_params + 15;
+    let diverged = b(f[o], "diverged")?.ok_or("diverged is blank")?;
+    let t = num(f[o + 1], "t_diverged")?;
+    Ok(Row {
+        plant,
+        params,
+        metrics,
+        diverged,
+        t_diverged: if t.is_nan() { None } else { Some(t) },
+        pass: b(f[o + 2], "pass")?,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_round_trip_exactly() {
+        let m = RunMetrics {
+            e_max: [0.5, 1.2, 0.1 + 0.2],
+            e_ult: [1e-300, 2.5e-7, 3.0],
+            e_rms: [0.1, 0.2, 0.3],
+            u_max: [10747.567519523189, 1.0, 2.0],
+            i_max: [171.68667513216533, 4.0, 5.0],
+            g_hat_end: [0.0; 3],
+            diverged: false,
+            t_diverged: None,
+            steps: 10,
+        };
+        let line = row(42, &[1.0 / 3.0, 2.0], &m, Some(true));
+        let r = parse_row(&line, 2).unwrap();
+        assert_eq!(r.plant, 42);
+        assert_eq!(r.params, vec![1.0 / 3.0, 2.0]);
+        assert_eq!(r.metrics, metric_values(&m));
+        assert_eq!(r.pass, Some(true));
+        let d = RunMetrics {
+            diverged: true,
+            t_diverged: Some(0.0042),
+            ..m
+        };
+        let r = parse_row(&row(7, &[1.0, 2.0], &d, None), 2).unwrap();
+        assert!(r.diverged && r.metrics.iter().all(|v| v.is_nan()));
+        assert_eq!(r.t_diverged, Some(0.0042));
+        assert_eq!(r.pass, None);
+        assert_eq!(header(&["a_1".into()]).split(',').count(), 1 + 1 + 15 + 3);
+    }
+}

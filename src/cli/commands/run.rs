@@ -1,0 +1,106 @@
+//! `edfj-mc run`: a Monte Carlo campaign (or one shard of it).
+
+use super::select_backend;
+use crate::campaign::engine::{self, Campaign, RunOptions};
+use crate::campaign::shard::Shard;
+use crate::cli::args::RunArgs;
+use crate::cli::CliError;
+
+/// The shard from `--shard`, else from Slurm's array variables, else the whole campaign.
+pub fn resolve_shard(flag: Option<&str>) -> Result<Shard, CliError> {
+    if let Some(s) = flag {
+        return Shard::parse(s).map_err(|e| CliError::BadInput(format!("--shard {e}")));
+    }
+    let id = std::env::var("SLURM_ARRAY_TASK_ID").ok();
+    let count = std::env::var("SLURM_ARRAY_TASK_COUNT").ok();
+    match Shard::from_slurm(id.as_deref(), count.as_deref()) {
+        Some(r) => r.map_err(CliError::BadInput),
+        None => Ok(Shard::WHOLE),
+    }
+}
+
+/// Runs the command.
+pub fn run(a: RunArgs) -> Result<(), CliError> {
+    let mut sets = a.scenario.sets.clone();
+    if let Some(n) = a.plants {
+        sets.push(format!("sampling.plants={n}"));
+    }
+    if let Some(s) = a.seed {
+        sets.push(format!("sampling.seed={s}"));
+    }
+    if a.chunk == Some(0) {
+        return Err(CliError::BadInput("--chunk: must be at least 1".into()));
+    }
+    if a.force && a.resume {
+        return Err(CliError::BadInput(
+            "--force and --resume exclude each other".into(),
+        ));
+    }
+    let shard = resolve_shard(a.shard.as_deref())?;
+    let campaign = Campaign::load(&a.scenario.scenario, &sets)?;
+    let backend = select_backend(&a.backend)?;
+    let n = campaign.plan.plants();
+    let range = shard.range(n);
+    eprintln!(
+        "campaign {}: {} plants ({} of {n}, shard {shard}), {} sampling, seed {}, on {} {} ({})",
+        campaign.name,
+        range.len(),
+        if range.len() == n {
+            "all".to_string()
+        } else {
+            format!("plants {}..{}", range.start, range.end)
+        },
+        campaign.plan.method().as_str(),
+        campaign.plan.seed(),
+        backend.name(),
+        backend.precision().name(),
+        backend.device()
+    );
+    let report = engine::run(
+        &campaign,
+        backend.as_ref(),
+        &RunOptions {
+            out: a.out.clone(),
+            shard,
+            force: a.force,
+            resume: a.resume,
+            chunk: a.chunk,
+            progress: true,
+        },
+    )?;
+    if report.already_complete {
+        println!("{}: already complete, nothing to do", report.out.display());
+    } else {
+        println!(
+            "{} plants in {:.1} s ({} chunks computed, {} resumed)",
+            report.plants.len(),
+            report.wall_s,
+            report.chunks_computed,
+            report.chunks_resumed
+        );
+    }
+    print_headline(&report.aggregated);
+    println!("wrote {}", report.out.display());
+    Ok(())
+}
+
+/// Prints the pass rate and divergence count.
+pub fn print_headline(a: &crate::campaign::aggregate::Aggregated) {
+    println!("  diverged: {} of {}", a.diverged, a.plants);
+    if let Some(s) = &a.spec {
+        let keys: Vec<String> = s
+            .thresholds
+            .iter()
+            .map(|t| format!("{} ≤ {} {}", t.key, t.limit, t.unit))
+            .collect();
+        println!(
+            "  pass rate against [{}]: {:.2} % ({} of {}), 95 % interval [{:.2} %, {:.2} %]",
+            keys.join(", "),
+            100.0 * s.pass_rate,
+            s.passes,
+            s.evaluated,
+            100.0 * s.interval95[0],
+            100.0 * s.interval95[1]
+        );
+    }
+}
