@@ -134,10 +134,10 @@ mod tests {
                 wm[j] -= h;
                 let fd =
                     (output::<f64, N>(&wp, &mu, &x) - output::<f64, N>(&wm, &mu, &x)) / (2.0 * h);
-                // Central differences: truncation ~h², round-off ~1e-16/h.
+                // Central differences: truncation ~h² relative, round-off ~ε·|y|/h absolute.
                 const REL: f64 = 1e-6;
-                const ABS: f64 = 1e-10;
-                let tol = REL * theta[j].abs() + ABS;
+                let round_off = 1e-9 * (1.0 + y.abs());
+                let tol = REL * theta[j].abs() + round_off;
                 assert!(
                     (fd - theta[j]).abs() <= tol,
                     "N={N} trial {trial} weight {j}: Θ={:e} finite difference={fd:e} (tol {tol:e})",

@@ -11,9 +11,7 @@ pub fn parse_set(arg: &str) -> Result<(String, Value), ScenarioError> {
         .split_once('=')
         .ok_or_else(|| ScenarioError::new(arg, "--set expects key=value"))?;
     let key = key.trim();
-    if key.is_empty() || key.split('.').any(|s| s.is_empty()) {
-        return Err(ScenarioError::new(arg, "--set needs a dotted key path"));
-    }
+    split_path(key).map_err(|r| ScenarioError::new(arg, r))?;
     let raw = raw.trim();
     let value = match format!("v = {raw}").parse::<toml::Table>() {
         Ok(mut t) => t.remove("v").expect("parsed key"),
@@ -22,10 +20,45 @@ pub fn parse_set(arg: &str) -> Result<(String, Value), ScenarioError> {
     Ok((key.to_string(), value))
 }
 
-/// Sets `path` (dotted; numeric segments index arrays, e.g. `disturbance.0.bias`) in `root`,
-/// creating tables on the way. The result is validated by the loader like the file itself.
+/// Splits a dotted key path into segments, TOML style: a segment in double quotes may hold
+/// dots (`uncertainty."actual.mass".low` → `uncertainty`, `actual.mass`, `low`).
+pub fn split_path(path: &str) -> Result<Vec<String>, String> {
+    let mut segs = Vec::new();
+    let mut cur = String::new();
+    let mut quoted = false;
+    let mut was_quoted = false;
+    for c in path.chars() {
+        match c {
+            '"' => {
+                quoted = !quoted;
+                was_quoted = true;
+            }
+            '.' if !quoted => {
+                if cur.is_empty() && !was_quoted {
+                    return Err(format!("`{path}`: empty segment in the key path"));
+                }
+                segs.push(std::mem::take(&mut cur));
+                was_quoted = false;
+            }
+            c => cur.push(c),
+        }
+    }
+    if quoted {
+        return Err(format!("`{path}`: unterminated quote in the key path"));
+    }
+    if cur.is_empty() && !was_quoted {
+        return Err(format!("`{path}`: needs a dotted key path"));
+    }
+    segs.push(cur);
+    Ok(segs)
+}
+
+/// Sets `path` (dotted; numeric segments index arrays, e.g. `disturbance.0.bias`; quoted
+/// segments may hold dots) in `root`, creating tables on the way. The result is validated by
+/// the loader like the file itself.
 pub fn apply(root: &mut toml::Table, path: &str, value: Value) -> Result<(), ScenarioError> {
-    let segs: Vec<&str> = path.split('.').collect();
+    let owned = split_path(path).map_err(|r| ScenarioError::new(path, r))?;
+    let segs: Vec<&str> = owned.iter().map(String::as_str).collect();
     let mut cur: &mut Value = root
         .entry(segs[0].to_string())
         .or_insert_with(|| Value::Table(Default::default()));
@@ -100,5 +133,9 @@ mod tests {
         assert_eq!(t["simulation"]["dt"], Value::Float(1e-4));
         assert_eq!(t["disturbance"][0]["t_on"], Value::Float(2.0));
         assert!(apply(&mut t, "disturbance.3.t_on", Value::Float(2.0)).is_err());
+        apply(&mut t, "uncertainty.\"actual.mass\".rel", Value::Float(0.2)).unwrap();
+        assert_eq!(t["uncertainty"]["actual.mass"]["rel"], Value::Float(0.2));
+        assert!(split_path("a..b").is_err());
+        assert!(split_path("a.\"b").is_err());
     }
 }
