@@ -2,6 +2,7 @@
 //! and `bench` only see the [`Backend`] trait.
 
 pub mod cpu;
+pub mod gpu;
 
 use crate::model::params::RunParams;
 use crate::sim::metrics::RunMetrics;

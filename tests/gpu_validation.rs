@@ -1,0 +1,388 @@
+//! The GPU backend against the CPU reference (f32 and f64), plant by plant.
+//!
+//! One device and pipeline per test binary (a `OnceLock`), shared by every test. Without
+//! an adapter a test prints that it skipped, unless `EDFJ_REQUIRE_GPU` is set, in which
+//! case it fails.
+
+use edfj_mc::backend::gpu::{GpuBackend, GpuConfig};
+use edfj_mc::backend::{Backend, BackendError};
+use edfj_mc::model::params::RunParams;
+use edfj_mc::sim::metrics::RunMetrics;
+use edfj_mc::sim::run::{simulate, RunOutput};
+use rand::{Rng, SeedableRng};
+use std::path::Path;
+use std::sync::OnceLock;
+use std::time::Instant;
+
+/// GPU f32 vs CPU f32: relative difference of e_max, e_ult, e_rms, u_max, i_max.
+const REL_VS_CPU_F32: f64 = 3e-4;
+/// GPU f32 vs CPU f64.
+const REL_VS_CPU_F64: f64 = 1e-3;
+/// Traced network outputs and weight norms: |GPU − CPU| over the largest |CPU| of the
+/// field and joint.
+const TRACE_REL: f64 = 1e-3;
+
+static GPU: OnceLock<Option<GpuBackend>> = OnceLock::new();
+
+fn gpu() -> Option<&'static GpuBackend> {
+    GPU.get_or_init(|| {
+        let t = Instant::now();
+        match GpuBackend::new(None) {
+            Ok(b) => {
+                eprintln!(
+                    "GPU device: {} (opened in {:.1} s)",
+                    b.device(),
+                    t.elapsed().as_secs_f64()
+                );
+                Some(b)
+            }
+            Err(BackendError::NoAdapter(m)) if std::env::var_os("EDFJ_REQUIRE_GPU").is_none() => {
+                eprintln!("SKIPPED: no GPU adapter ({m}); set EDFJ_REQUIRE_GPU=1 to fail instead");
+                None
+            }
+            Err(e) => panic!("cannot open the GPU backend: {e}"),
+        }
+    })
+    .as_ref()
+}
+
+fn scenario(file: &str, sets: &[&str]) -> RunParams {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    edfj_mc::scenario::load_file(Path::new(file), &sets)
+        .unwrap()
+        .run
+}
+
+fn rel(got: f64, want: f64) -> f64 {
+    if got == want {
+        0.0
+    } else {
+        (got - want).abs() / want.abs().max(f64::MIN_POSITIVE)
+    }
+}
+
+type Field = (&'static str, fn(&RunMetrics) -> [f64; 3]);
+const FIELDS: [Field; 5] = [
+    ("e_max", |m| m.e_max),
+    ("e_ult", |m| m.e_ult),
+    ("e_rms", |m| m.e_rms),
+    ("u_max", |m| m.u_max),
+    ("i_max", |m| m.i_max),
+];
+
+/// Worst relative difference per metric, with the plant, joint and both values.
+#[derive(Clone, Copy, Debug, Default)]
+struct Worst {
+    rel: f64,
+    plant: usize,
+    joint: usize,
+    gpu: f64,
+    cpu: f64,
+}
+
+/// Compares `gpu` with `cpu` plant by plant; returns the failures (as text) and prints
+/// the worst difference of each metric.
+fn compare(label: &str, gpu: &[RunMetrics], cpu: &[RunMetrics], tol: f64) -> Vec<String> {
+    assert_eq!(gpu.len(), cpu.len());
+    let mut fails = Vec::new();
+    for (i, (g, c)) in gpu.iter().zip(cpu).enumerate() {
+        if g.diverged != c.diverged {
+            fails.push(format!(
+                "{label}: plant {i}: diverged GPU {} (t {:?}, {} steps) vs CPU {} (t {:?}, {} steps)",
+                g.diverged, g.t_diverged, g.steps, c.diverged, c.t_diverged, c.steps
+            ));
+        }
+    }
+    for (name, f) in FIELDS {
+        let mut worst = Worst::default();
+        let mut bad: Vec<Worst> = Vec::new();
+        for (i, (g, c)) in gpu.iter().zip(cpu).enumerate() {
+            if g.diverged || c.diverged {
+                continue;
+            }
+            for j in 0..3 {
+                let w = Worst {
+                    rel: rel(f(g)[j], f(c)[j]),
+                    plant: i,
+                    joint: j,
+                    gpu: f(g)[j],
+                    cpu: f(c)[j],
+                };
+                if !(w.rel <= tol) {
+                    bad.push(w);
+                }
+                if !(w.rel <= worst.rel) {
+                    worst = w;
+                }
+            }
+        }
+        eprintln!(
+            "{label}: {name}: worst relative difference {:.2e} (plant {}, joint {}: GPU {:.9e}, CPU {:.9e}; tolerance {tol:.0e})",
+            worst.rel, worst.plant, worst.joint, worst.gpu, worst.cpu
+        );
+        bad.sort_by(|a, b| b.rel.total_cmp(&a.rel));
+        for w in bad.iter().take(5) {
+            fails.push(format!(
+                "{label}: {name}[{}] of plant {}: GPU {:.9e} CPU {:.9e} relative {:.2e} > {tol:.0e}",
+                w.joint, w.plant, w.gpu, w.cpu, w.rel
+            ));
+        }
+    }
+    fails
+}
+
+fn check_against_cpu(label: &str, plants: &[RunParams], gpu: &[RunMetrics]) {
+    let c32: Vec<RunMetrics> = plants
+        .iter()
+        .map(|p| simulate::<f32>(p, None).metrics)
+        .collect();
+    let c64: Vec<RunMetrics> = plants
+        .iter()
+        .map(|p| simulate::<f64>(p, None).metrics)
+        .collect();
+    let mut fails = compare(&format!("{label} vs CPU f32"), gpu, &c32, REL_VS_CPU_F32);
+    fails.extend(compare(
+        &format!("{label} vs CPU f64"),
+        gpu,
+        &c64,
+        REL_VS_CPU_F64,
+    ));
+    for (i, (g, c)) in gpu.iter().zip(&c32).enumerate() {
+        if g.diverged && c.diverged {
+            eprintln!(
+                "{label}: plant {i} diverged: GPU t = {:?} ({} steps), CPU f32 t = {:?} ({} steps)",
+                g.t_diverged, g.steps, c.t_diverged, c.steps
+            );
+        } else if g.steps != c.steps {
+            fails.push(format!(
+                "{label}: plant {i}: GPU {} steps, CPU {}",
+                g.steps, c.steps
+            ));
+        }
+    }
+    assert!(
+        fails.is_empty(),
+        "{} failures:\n{}",
+        fails.len(),
+        fails.join("\n")
+    );
+}
+
+fn run_gpu(b: &GpuBackend, plants: &[RunParams]) -> Vec<RunMetrics> {
+    let t = Instant::now();
+    let m = b.run_chunk(plants).unwrap();
+    eprintln!(
+        "GPU: {} plants in {:.2} s",
+        plants.len(),
+        t.elapsed().as_secs_f64()
+    );
+    m
+}
+
+#[test]
+fn paper_scenario_matches_cpu() {
+    let Some(b) = gpu() else { return };
+    let p = scenario(
+        "scenarios/paper.toml",
+        &["simulation.t_end=1.0", "simulation.dt=1e-4"],
+    );
+    let g = run_gpu(b, std::slice::from_ref(&p));
+    eprintln!("paper GPU: {:?}", g[0]);
+    check_against_cpu("paper", std::slice::from_ref(&p), &g);
+    // closed-loop.md §8, the independent f64 implementation.
+    let want_rms = [0.01896493, 0.00996350, 0.00588402];
+    for j in 0..3 {
+        let r = rel(g[0].e_rms[j], want_rms[j]);
+        assert!(
+            r <= REL_VS_CPU_F64,
+            "paper e_rms[{j}]: GPU {:.8e} vs closed-loop.md {:.8e}: {r:.2e}",
+            g[0].e_rms[j],
+            want_rms[j]
+        );
+    }
+}
+
+#[test]
+fn adaptive_scenario_matches_cpu() {
+    let Some(b) = gpu() else { return };
+    let p = scenario(
+        "scenarios/adaptive.toml",
+        &["simulation.t_end=1.0", "simulation.dt=1e-4"],
+    );
+    let g = run_gpu(b, std::slice::from_ref(&p));
+    eprintln!("adaptive GPU: {:?}", g[0]);
+    check_against_cpu("adaptive", std::slice::from_ref(&p), &g);
+}
+
+/// 64 plants of the paper scenario with perturbed actual parameters, three of them
+/// diverging (γ1..γ3 = 1, 2, 3), two strongly adaptive, some with another dt and horizon.
+fn random_plants() -> Vec<RunParams> {
+    let base = scenario(
+        "scenarios/paper.toml",
+        &[
+            "simulation.t_end=0.3",
+            "simulation.dt=2e-4",
+            "simulation.t_settle=0.1",
+        ],
+    );
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(20240611);
+    let f = |x: &mut [f64; 3], rng: &mut rand_pcg::Pcg64| {
+        for v in x.iter_mut() {
+            *v *= rng.gen_range(0.8..1.2);
+        }
+    };
+    (0..64)
+        .map(|i| {
+            let mut p = base.clone();
+            f(&mut p.actual.arm.mass, &mut rng);
+            f(&mut p.actual.drive.km, &mut rng);
+            f(&mut p.actual.l, &mut rng);
+            f(&mut p.actual.drive.r, &mut rng);
+            f(&mut p.actual.drive.ke, &mut rng);
+            f(&mut p.actual.drive.h, &mut rng);
+            // γ1 = γ2 = γ3 = 1, 2, 3 diverge within 5 ms (γ2 alone = 1 does too; γ1
+            // alone = 1 does not: it only adapts strongly).
+            match i {
+                5 => p.controller.gamma[..3].fill([1.0; 3]),
+                21 => p.controller.gamma[..3].fill([2.0; 3]),
+                40 => p.controller.gamma[..3].fill([3.0; 3]),
+                10 | 50 => p.controller.gamma[0] = [1.0; 3],
+                _ => {}
+            }
+            if i % 16 == 7 {
+                // Another step and horizon in the same chunk.
+                p.simulation.dt = 1e-4;
+                p.simulation.t_end = 0.2;
+            }
+            p
+        })
+        .collect()
+}
+
+#[test]
+fn random_plants_match_cpu_and_do_not_depend_on_dispatch_sizes() {
+    let Some(b) = gpu() else { return };
+    let plants = random_plants();
+    let g = run_gpu(b, &plants);
+    let n_div = g.iter().filter(|m| m.diverged).count();
+    assert!(
+        n_div >= 1,
+        "no plant diverged: the divergence path is untested"
+    );
+    check_against_cpu("random", &plants, &g);
+
+    // Cut into chunks of 24 plants and dispatches of 7 samples: the same numbers.
+    let small = GpuConfig {
+        max_chunk: 24,
+        plant_steps_per_dispatch: usize::MAX,
+        max_steps_per_dispatch: 7,
+    };
+    let t = Instant::now();
+    let g2 = b.run_chunk_with(&plants, &small).unwrap();
+    eprintln!("GPU, small dispatches: {:.2} s", t.elapsed().as_secs_f64());
+    for (i, (a, c)) in g.iter().zip(&g2).enumerate() {
+        // Debug text, so that the NaN e_rms of a plant diverged before t_settle compares.
+        assert_eq!(
+            format!("{a:?}"),
+            format!("{c:?}"),
+            "plant {i}: default dispatches vs chunks of 24 plants × 7 samples"
+        );
+    }
+}
+
+#[test]
+fn traced_adaptive_run_matches_cpu() {
+    let Some(b) = gpu() else { return };
+    let p = scenario(
+        "scenarios/adaptive.toml",
+        &[
+            "simulation.t_end=0.5",
+            "simulation.dt=1e-4",
+            "simulation.t_settle=0.2",
+        ],
+    );
+    let every = 37;
+    let g: RunOutput = b.simulate_traced(&p, every).unwrap();
+    let untraced = b.run_chunk(std::slice::from_ref(&p)).unwrap();
+    assert_eq!(g.metrics, untraced[0], "traced vs untraced metrics");
+    for (label, c) in [
+        ("CPU f32", simulate::<f32>(&p, Some(every))),
+        ("CPU f64", simulate::<f64>(&p, Some(every))),
+    ] {
+        assert_eq!(g.trace.len(), c.trace.len(), "trace rows GPU vs {label}");
+        for (r, (gr, cr)) in g.trace.iter().zip(&c.trace).enumerate() {
+            // t = f32(n)·dt on the GPU and the CPU f32 path, f64 on the CPU f64 path.
+            assert!(
+                (gr.t - cr.t).abs() <= 1e-7 * cr.t.abs(),
+                "row {r}: t GPU {} vs {label} {}",
+                gr.t,
+                cr.t
+            );
+        }
+        type TF = (&'static str, fn(&edfj_mc::sim::run::TraceRow) -> [f64; 3]);
+        let fields: [TF; 7] = [
+            ("xi_r", |r| r.xi_r),
+            ("xi_a", |r| r.xi_a),
+            ("xi_e", |r| r.xi_e),
+            ("wr_norm", |r| r.wr_norm),
+            ("wa_norm", |r| r.wa_norm),
+            ("we_norm", |r| r.we_norm),
+            ("g_hat", |r| r.g_hat),
+        ];
+        let mut fails = Vec::new();
+        for (name, f) in fields {
+            for j in 0..3 {
+                let scale = c.trace.iter().map(|r| f(r)[j].abs()).fold(0.0, f64::max);
+                let (mut worst, mut at) = (0.0f64, 0usize);
+                for (r, (gr, cr)) in g.trace.iter().zip(&c.trace).enumerate() {
+                    let d = (f(gr)[j] - f(cr)[j]).abs();
+                    if !(d <= worst) {
+                        worst = d;
+                        at = r;
+                    }
+                }
+                let relw = worst / scale.max(f64::MIN_POSITIVE);
+                eprintln!(
+                    "trace vs {label}: {name}[{j}]: worst |Δ| {worst:.3e} at row {at} (GPU {:.6e}, CPU {:.6e}), largest |CPU| {scale:.3e}, relative {relw:.2e}",
+                    f(&g.trace[at])[j],
+                    f(&c.trace[at])[j]
+                );
+                if !(relw <= TRACE_REL) {
+                    fails.push(format!(
+                        "{name}[{j}] vs {label}: {relw:.2e} > {TRACE_REL:.0e}"
+                    ));
+                }
+            }
+        }
+        assert!(fails.is_empty(), "trace failures:\n{}", fails.join("\n"));
+    }
+    assert_eq!(g.final_state.len(), edfj_mc::sim::layout::STATE_LEN);
+    let c = simulate::<f32>(&p, None);
+    for (j, (a, b)) in g
+        .final_state
+        .iter()
+        .zip(&c.final_state)
+        .enumerate()
+        .take(edfj_mc::sim::layout::OFF_WR)
+    {
+        assert!(
+            (a - b).abs() <= 1e-3 * b.abs().max(1.0),
+            "final state[{j}]: GPU {a:e} vs CPU f32 {b:e}"
+        );
+    }
+}
+
+#[test]
+fn too_many_disturbance_windows_is_unsupported() {
+    let Some(b) = gpu() else { return };
+    let mut p = scenario(
+        "scenarios/paper.toml",
+        &["simulation.t_end=0.001", "simulation.t_settle=0.0"],
+    );
+    let w = p.disturbances[0].clone();
+    p.disturbances = vec![w; edfj_mc::backend::gpu::pack::MAX_DIST + 1];
+    match b.run_chunk(std::slice::from_ref(&p)) {
+        Err(BackendError::Unsupported(m)) => eprintln!("as expected: {m}"),
+        other => panic!("expected Unsupported, got {other:?}"),
+    }
+}
