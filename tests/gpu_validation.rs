@@ -386,3 +386,43 @@ fn too_many_disturbance_windows_is_unsupported() {
         other => panic!("expected Unsupported, got {other:?}"),
     }
 }
+
+/// Throughput on the device at hand (run with `--ignored`); `EDFJ_BENCH_PLANTS` sets the
+/// plant counts (default 1000,10000), `EDFJ_BENCH_STEPS` the steps per plant (default 24).
+#[test]
+#[ignore]
+fn bench_throughput() {
+    let Some(b) = gpu() else { return };
+    let counts: Vec<usize> = std::env::var("EDFJ_BENCH_PLANTS")
+        .unwrap_or_else(|_| "1000,10000".into())
+        .split(',')
+        .map(|s| s.trim().parse().unwrap())
+        .collect();
+    let steps: usize = std::env::var("EDFJ_BENCH_STEPS")
+        .map(|s| s.parse().unwrap())
+        .unwrap_or(24);
+    let dt = 2e-4;
+    let t_end = format!("simulation.t_end={}", steps as f64 * dt);
+    let p = scenario(
+        "scenarios/paper.toml",
+        &[&t_end, "simulation.dt=2e-4", "simulation.t_settle=0.0"],
+    );
+    // The CPU backend (f32, all cores) on the same plants, for scale.
+    let cpu = edfj_mc::backend::cpu::CpuBackend::new(edfj_mc::backend::Precision::F32, 0).unwrap();
+    let n_cpu = 1000;
+    let t = Instant::now();
+    cpu.run_chunk(&vec![p.clone(); n_cpu]).unwrap();
+    let w = t.elapsed().as_secs_f64();
+    eprintln!(
+        "bench: CPU f32 backend, {n_cpu} plants × {steps} steps: {w:.3} s, {:.3e} plant-steps/s on {}",
+        (n_cpu * steps) as f64 / w,
+        cpu.device()
+    );
+    for n in counts {
+        let r = edfj_mc::backend::gpu::bench(b, &p, n).unwrap();
+        eprintln!(
+            "bench: {} plants × {} steps: {:.3} s wall (warm-up {:.2} s), {:.3e} plant-steps/s on {}",
+            r.plants, r.steps_per_plant, r.wall_s, r.warmup_s, r.plant_steps_per_s, r.device
+        );
+    }
+}

@@ -472,9 +472,18 @@ pub fn bench(
     let t0 = Instant::now();
     backend.run_chunk(std::slice::from_ref(&w))?;
     let warmup_s = t0.elapsed().as_secs_f64();
-    let all = vec![p.clone(); plants];
+    // One chunk's worth of copies, run as often as needed: bounded host memory too.
+    let cap = backend.chunk_capacity(&backend.cfg).min(plants.max(1));
+    let chunk = vec![p.clone(); cap];
     let t1 = Instant::now();
-    let m = backend.run_chunk(&all)?;
+    let mut diverged = 0;
+    let mut left = plants;
+    while left > 0 {
+        let k = left.min(cap);
+        let m = backend.run_chunk(&chunk[..k])?;
+        diverged += m.iter().filter(|m| m.diverged).count();
+        left -= k;
+    }
     let wall_s = t1.elapsed().as_secs_f64();
     let steps = p.simulation.n_steps();
     Ok(BenchResult {
@@ -484,6 +493,6 @@ pub fn bench(
         warmup_s,
         wall_s,
         plant_steps_per_s: (plants * steps) as f64 / wall_s,
-        diverged: m.iter().filter(|m| m.diverged).count(),
+        diverged,
     })
 }
