@@ -335,7 +335,7 @@ fn killed_run_resumes_without_recomputing_finished_chunks() {
     child.wait().unwrap();
     let finished = done(&partial);
     assert!(
-        finished >= 3 && finished < 12,
+        (3..12).contains(&finished),
         "{finished} chunks finished before the kill"
     );
     assert!(

@@ -108,10 +108,10 @@ fn compare(label: &str, gpu: &[RunMetrics], cpu: &[RunMetrics], tol: f64) -> Vec
                     gpu: f(g)[j],
                     cpu: f(c)[j],
                 };
-                if !(w.rel <= tol) {
+                if w.rel.is_nan() || w.rel > tol {
                     bad.push(w);
                 }
-                if !(w.rel <= worst.rel) {
+                if w.rel.is_nan() || w.rel > worst.rel {
                     worst = w;
                 }
             }
@@ -336,7 +336,7 @@ fn traced_adaptive_run_matches_cpu() {
                 let (mut worst, mut at) = (0.0f64, 0usize);
                 for (r, (gr, cr)) in g.trace.iter().zip(&c.trace).enumerate() {
                     let d = (f(gr)[j] - f(cr)[j]).abs();
-                    if !(d <= worst) {
+                    if d.is_nan() || d > worst {
                         worst = d;
                         at = r;
                     }
@@ -347,7 +347,7 @@ fn traced_adaptive_run_matches_cpu() {
                     f(&g.trace[at])[j],
                     f(&c.trace[at])[j]
                 );
-                if !(relw <= TRACE_REL) {
+                if relw.is_nan() || relw > TRACE_REL {
                     fails.push(format!(
                         "{name}[{j}] vs {label}: {relw:.2e} > {TRACE_REL:.0e}"
                     ));

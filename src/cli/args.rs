@@ -25,6 +25,8 @@ pub enum Command {
     Merge(MergeArgs),
     /// Re-simulate one plant of a campaign with its full trajectory and figures.
     Replay(ReplayArgs),
+    /// Run the same plants on the CPU and the GPU; non-zero exit on a mismatch.
+    Validate(ValidateArgs),
     /// Plant-steps per second of each backend.
     Bench(BenchArgs),
 }
@@ -183,4 +185,22 @@ pub struct ReplayArgs {
     /// GPU adapter (substring of its name).
     #[arg(long)]
     pub adapter: Option<String>,
+}
+
+/// `edfj-mc validate`.
+#[derive(clap::Args, Debug)]
+pub struct ValidateArgs {
+    /// Scenario and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Plants to compare: the first N of the campaign (default 64; a scenario without
+    /// [uncertainty] has one plant).
+    #[arg(long)]
+    pub plants: Option<usize>,
+    /// GPU adapter (substring of its name).
+    #[arg(long)]
+    pub adapter: Option<String>,
+    /// Worst plants to print.
+    #[arg(long, default_value_t = 5)]
+    pub show: usize,
 }

@@ -384,6 +384,9 @@ impl Backend for GpuBackend {
     fn precision(&self) -> Precision {
         Precision::F32
     }
+    fn preferred_chunk(&self) -> usize {
+        self.chunk_capacity(&self.cfg)
+    }
     fn run_chunk(&self, plants: &[RunParams]) -> Result<Vec<RunMetrics>, BackendError> {
         self.run_chunk_with(plants, &self.cfg)
     }

@@ -92,7 +92,12 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
         }
     }
     if matches!(a.backend, BackendKind::Gpu | BackendKind::Auto) {
-        let gpu = super::gpu_backend(a.adapter.as_deref(), a.backend == BackendKind::Auto)?;
+        let gpu = match crate::backend::gpu::GpuBackend::new(a.adapter.as_deref()) {
+            Ok(g) => Some(g),
+            // `auto` measures the GPU only when there is one.
+            Err(_) if a.backend == BackendKind::Auto => None,
+            Err(e) => return Err(e.into()),
+        };
         if let Some(gpu) = gpu {
             let counts = if a.plants.is_empty() {
                 vec![1_000, 10_000, 100_000]
@@ -100,7 +105,21 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
                 a.plants.clone()
             };
             for n in counts {
-                rows.push(measure(gpu.as_ref(), &p, n, 0, 1)?);
+                let r = crate::backend::gpu::bench(&gpu, &p, n)?;
+                if r.diverged > 0 {
+                    return Err(CliError::Failed(
+                        "bench plant diverged; choose stable gains".into(),
+                    ));
+                }
+                rows.push(BenchRow {
+                    backend: "gpu".into(),
+                    precision: "f32".into(),
+                    plants: n,
+                    steps: r.steps_per_plant,
+                    threads: 0,
+                    plant_steps_per_s: r.plant_steps_per_s,
+                    device: r.device,
+                });
             }
         }
     }

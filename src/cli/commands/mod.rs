@@ -5,6 +5,7 @@ pub mod merge;
 pub mod replay;
 pub mod run;
 pub mod simulate;
+pub mod validate;
 
 use super::args::{BackendArgs, BackendKind};
 use super::CliError;
@@ -54,16 +55,17 @@ fn unreachable_none() -> CliError {
     CliError::Failed("GPU backend selection returned nothing".into())
 }
 
-/// The GPU backend, if this build and machine have one. With `hardware_only`, a CPU
-/// Vulkan implementation (lavapipe) is not accepted.
+/// The GPU backend on the chosen adapter. With `hardware_only` (for `--backend auto`), a CPU
+/// Vulkan implementation such as lavapipe gives `Ok(None)`: the CPU backend is faster there.
 pub fn gpu_backend(
     adapter: Option<&str>,
     hardware_only: bool,
 ) -> Result<Option<Box<dyn Backend>>, crate::backend::BackendError> {
-    let _ = (adapter, hardware_only);
-    Err(crate::backend::BackendError::NoAdapter(
-        "the GPU backend is not part of this build".into(),
-    ))
+    let b = crate::backend::gpu::GpuBackend::new(adapter)?;
+    if hardware_only && b.context().is_cpu() {
+        return Ok(None);
+    }
+    Ok(Some(Box::new(b)))
 }
 
 pub use crate::campaign::engine::scenario_hash;
