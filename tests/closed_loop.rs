@@ -201,3 +201,38 @@ fn unstable_gains_are_reported_as_diverged() {
         );
     }
 }
+
+#[test]
+fn simd_dispatch_is_bit_identical_to_the_portable_build() {
+    use edfj_mc::sim::closed_loop::ClosedLoop;
+    use edfj_mc::sim::run::{simulate_loop, simulate_loop_portable};
+    let p = scenario(
+        "scenarios/adaptive.toml",
+        &["simulation.t_end=0.3", "simulation.t_settle=0.1"],
+    );
+    let (dt, n, ns) = (
+        p.simulation.dt,
+        p.simulation.n_steps(),
+        p.simulation.n_settle(),
+    );
+    let cl64 = ClosedLoop::<f64>::new(&p);
+    let (a, b) = (
+        simulate_loop(&cl64, dt, n, ns, None),
+        simulate_loop_portable(&cl64, dt, n, ns, None),
+    );
+    assert_eq!(
+        a.metrics, b.metrics,
+        "f64 metrics differ between the dispatched and portable code"
+    );
+    assert_eq!(a.final_state, b.final_state, "f64 states differ");
+    let cl32 = ClosedLoop::<f32>::new(&p);
+    let (a, b) = (
+        simulate_loop(&cl32, dt, n, ns, None),
+        simulate_loop_portable(&cl32, dt, n, ns, None),
+    );
+    assert_eq!(
+        a.metrics, b.metrics,
+        "f32 metrics differ between the dispatched and portable code"
+    );
+    assert_eq!(a.final_state, b.final_state, "f32 states differ");
+}
