@@ -4,6 +4,13 @@
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
+    // Mesa's Vulkan drivers load the Wayland client library, which prints "error:
+    // XDG_RUNTIME_DIR is invalid or not set" on headless machines. edfj-mc never opens a
+    // window; give it a directory so that message does not read as one of ours. This runs
+    // before any other thread exists.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
     let cli = edfj_mc::cli::args::Cli::parse();
     match edfj_mc::cli::run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,

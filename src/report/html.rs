@@ -247,7 +247,7 @@ table.worst th:first-child, table.worst td:first-child { position:sticky; left:0
 table.worst th:first-child { background:#eef1f5; }
 .bar { display:inline-block; height:10px; background:var(--accent); vertical-align:middle; margin-right:6px; border-radius:2px; }
 .bar.neg { background:#c0504d; }
-.figs { display:grid; grid-template-columns: repeat(auto-fill, minmax(min(100%, 900px), 1fr)); gap:16px; }
+.figs { display:grid; grid-template-columns: repeat(auto-fill, minmax(min(100%, 400px), 1fr)); gap:12px; }
 figure { margin:0; background:#fff; border:1px solid var(--line); border-radius:8px; padding:8px; text-align:center; }
 figure img { max-width:100%; height:auto; display:block; margin:0 auto; }
 figcaption { font-size:13px; color:var(--muted); padding:4px 6px 2px; text-align:left; }
