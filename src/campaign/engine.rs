@@ -165,6 +165,8 @@ struct Progress {
 }
 
 const PARTIAL: &str = ".partial";
+/// Default upper bound on the number of chunks of one run (and so of files in `.partial/`).
+pub const MAX_CHUNKS: usize = 4096;
 
 fn chunk_path(partial: &Path, start: usize) -> PathBuf {
     partial.join(format!("chunk-{start:012}.csv"))
@@ -195,9 +197,14 @@ pub fn run(
     let start = Instant::now();
     let n = c.plan.plants();
     let range = opts.shard.range(n);
+    // Default: the backend's preference, but at most MAX_CHUNKS chunk files per run.
     let chunk = opts
         .chunk
-        .unwrap_or_else(|| backend.preferred_chunk())
+        .unwrap_or_else(|| {
+            backend
+                .preferred_chunk()
+                .max(range.len().div_ceil(MAX_CHUNKS))
+        })
         .max(1);
     let partial = opts.out.join(PARTIAL);
     let progress = Progress {
