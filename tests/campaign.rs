@@ -445,3 +445,58 @@ fn bad_campaign_input_exits_2_before_any_work() {
         .success());
     assert_ne!(read(&out.join("plants.csv")), before);
 }
+
+#[test]
+fn slurm_array_variables_select_the_shard() {
+    let dir = tempfile::tempdir().unwrap();
+    let by_flag = dir.path().join("flag");
+    let by_env = dir.path().join("env");
+    assert!(campaign(&by_flag, &["--shard", "1/3"]).status.success());
+    let mut a = vec![
+        "run",
+        "scenarios/paper-mc.toml",
+        "--out",
+        by_env.to_str().unwrap(),
+        "--plants",
+        "24",
+    ];
+    a.extend_from_slice(SMALL);
+    let o = bin()
+        .args(&a)
+        .env("SLURM_ARRAY_TASK_ID", "1")
+        .env("SLURM_ARRAY_TASK_COUNT", "3")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_same_outputs(
+        &by_flag,
+        &by_env,
+        "--shard 1/3 vs SLURM_ARRAY_TASK_ID=1 of 3",
+    );
+    let m: serde_json::Value =
+        serde_json::from_slice(&read(&by_env.join("manifest.json"))).unwrap();
+    assert_eq!(
+        (m["first_plant"].as_u64(), m["end_plant"].as_u64()),
+        (Some(8), Some(16))
+    );
+    // A task id outside the count is bad input.
+    let fresh = dir.path().join("fresh");
+    let mut a = vec![
+        "run",
+        "scenarios/paper-mc.toml",
+        "--out",
+        fresh.to_str().unwrap(),
+        "--plants",
+        "24",
+    ];
+    a.extend_from_slice(SMALL);
+    let o = bin()
+        .args(&a)
+        .env("SLURM_ARRAY_TASK_ID", "3")
+        .env("SLURM_ARRAY_TASK_COUNT", "3")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("SLURM_ARRAY_TASK_ID"));
+    assert!(!fresh.exists());
+}

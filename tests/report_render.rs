@@ -390,3 +390,61 @@ fn report_renders_in_headless_chromium() {
         shot.display()
     );
 }
+
+#[test]
+fn campaign_report_renders_with_every_histogram_visible() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("campaign");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_edfj-mc"))
+        .args([
+            "run",
+            "scenarios/paper-mc.toml",
+            "--plants",
+            "16",
+            "--backend",
+            "cpu",
+        ])
+        .args([
+            "--set",
+            "simulation.t_end=0.1",
+            "--set",
+            "simulation.t_settle=0.05",
+        ])
+        .args(["--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let page = out.join("report.html");
+    let html = std::fs::read_to_string(&page).unwrap();
+    let n_imgs = html.matches("<img ").count();
+    // 15 histograms (5 metrics × 3 joints) plus one scatter per metric with a defined ρ.
+    assert!(n_imgs >= 15, "only {n_imgs} images in the campaign report");
+    let Some(exe) = chromium() else {
+        if std::env::var_os("EDFJ_REQUIRE_CHROMIUM").is_some() {
+            panic!("chromium not found and EDFJ_REQUIRE_CHROMIUM is set");
+        }
+        eprintln!("SKIPPED: chromium not found (set EDFJ_REQUIRE_CHROMIUM to make this fail)");
+        return;
+    };
+    let url = format!("file://{}", page.canonicalize().unwrap().display());
+    let profile = tempfile::tempdir().unwrap();
+    let dom_file = dir.path().join("dom.html");
+    run_chromium(
+        &exe,
+        profile.path(),
+        &["--virtual-time-budget=5000".into(), "--dump-dom".into()],
+        &url,
+        &dom_file,
+    );
+    let dom = std::fs::read_to_string(&dom_file).unwrap();
+    assert_eq!(
+        attr(&dom, "data-images-total"),
+        Some(n_imgs),
+        "images in the rendered DOM"
+    );
+    assert_eq!(
+        attr(&dom, "data-images-ok"),
+        Some(n_imgs),
+        "images that decoded and have a size"
+    );
+}

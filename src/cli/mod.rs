@@ -10,6 +10,8 @@ use crate::scenario::ScenarioError;
 use std::path::PathBuf;
 
 /// A command's failure.
+///
+/// [`CampaignError::is_bad_input`]: crate::campaign::engine::CampaignError::is_bad_input
 #[derive(Debug, thiserror::Error)]
 pub enum CliError {
     /// Invalid scenario (names the key and the reason).
@@ -27,6 +29,9 @@ pub enum CliError {
     /// A file could not be written or read.
     #[error("{0}: {1}")]
     Io(PathBuf, std::io::Error),
+    /// A campaign failed (bad input or a failed run, see [`CampaignError::is_bad_input`]).
+    #[error(transparent)]
+    Campaign(#[from] crate::campaign::engine::CampaignError),
     /// The run finished but its check failed (e.g. `validate` found a mismatch).
     #[error("{0}")]
     Failed(String),
@@ -37,20 +42,11 @@ impl CliError {
     pub fn exit_code(&self) -> i32 {
         match self {
             CliError::Scenario(_) | CliError::Output(_) | CliError::BadInput(_) => 2,
-            CliError::Backend(_) | CliError::Io(..) | CliError::Failed(_) => 1,
-        }
-    }
-}
-
-impl From<crate::campaign::engine::CampaignError> for CliError {
-    fn from(e: crate::campaign::engine::CampaignError) -> Self {
-        use crate::campaign::engine::CampaignError as C;
-        match e {
-            C::Scenario(s) => CliError::Scenario(s),
-            C::Output(o) => CliError::Output(o),
-            C::BadInput(m) | C::Mismatch(m) => CliError::BadInput(m),
-            C::Backend(b) => CliError::Backend(b),
-            C::Io(p, e) => CliError::Io(p, e),
+            CliError::Campaign(e) if e.is_bad_input() => 2,
+            CliError::Backend(_)
+            | CliError::Io(..)
+            | CliError::Failed(_)
+            | CliError::Campaign(_) => 1,
         }
     }
 }
