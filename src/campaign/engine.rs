@@ -344,6 +344,7 @@ pub fn run(
     }
     if let Some(b) = bar {
         b.finish_and_clear();
+        eprintln!("writing plants.csv, statistics, histograms and the report…");
     }
 
     // Aggregate into a staged output, then move it into place.
