@@ -98,10 +98,11 @@ pub struct BenchArgs {
     /// Scenario to integrate (default: the built-in paper scenario).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
-    /// Steps per plant.
-    #[arg(long, default_value_t = 5000)]
-    pub steps: usize,
-    /// Plant counts to measure (comma separated; default depends on the backend).
+    /// Steps per plant (default 5000; 24 on a CPU Vulkan device such as lavapipe).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Plant counts to measure (comma separated; default: 8 per core on the CPU; 10³, 10⁴,
+    /// 10⁵ on a GPU; 10³, 10⁴ on a CPU Vulkan device).
     #[arg(long, value_delimiter = ',')]
     pub plants: Vec<usize>,
     /// GPU adapter (substring of its name).

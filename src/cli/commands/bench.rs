@@ -61,17 +61,21 @@ pub fn measure(
 
 /// Runs the command.
 pub fn run(a: BenchArgs) -> Result<(), CliError> {
-    if a.steps == 0 {
+    if a.steps == Some(0) {
         return Err(CliError::BadInput("--steps: must be at least 1".into()));
     }
-    let mut scn = match &a.scenario {
+    let scn = match &a.scenario {
         Some(path) => load_file(path, &[])?,
         None => load_str(crate::scenario::PAPER_TOML, "built-in paper scenario", &[])?,
     };
     // The horizon is the number of steps asked for.
-    scn.run.simulation.t_end = a.steps as f64 * scn.run.simulation.dt;
-    scn.run.simulation.t_settle = 0.0;
-    let p = scn.run;
+    let with_steps = |steps: usize| {
+        let mut p = scn.run.clone();
+        p.simulation.t_end = steps as f64 * p.simulation.dt;
+        p.simulation.t_settle = 0.0;
+        p
+    };
+    let p = with_steps(a.steps.unwrap_or(5000));
     let mut rows = Vec::new();
     if matches!(a.backend, BackendKind::Cpu | BackendKind::Auto) {
         let cores = std::thread::available_parallelism()
@@ -93,16 +97,27 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
     }
     if matches!(a.backend, BackendKind::Gpu | BackendKind::Auto) {
         let gpu = match crate::backend::gpu::GpuBackend::new(a.adapter.as_deref()) {
+            // `auto` measures hardware GPUs only (the CPU rows already measure this machine).
+            Ok(g) if a.backend == BackendKind::Auto && g.context().is_cpu() => None,
             Ok(g) => Some(g),
-            // `auto` measures the GPU only when there is one.
             Err(_) if a.backend == BackendKind::Auto => None,
             Err(e) => return Err(e.into()),
         };
         if let Some(gpu) = gpu {
-            let counts = if a.plants.is_empty() {
-                vec![1_000, 10_000, 100_000]
-            } else {
+            // A CPU Vulkan device runs the kernel some 10⁴ times slower than a GPU: keep its
+            // default bench short.
+            let cpu_device = gpu.context().is_cpu();
+            let p = match a.steps {
+                Some(s) => with_steps(s),
+                None if cpu_device => with_steps(24),
+                None => p.clone(),
+            };
+            let counts = if !a.plants.is_empty() {
                 a.plants.clone()
+            } else if cpu_device {
+                vec![1_000, 10_000]
+            } else {
+                vec![1_000, 10_000, 100_000]
             };
             for n in counts {
                 let r = crate::backend::gpu::bench(&gpu, &p, n)?;
