@@ -102,7 +102,7 @@ pub struct BenchArgs {
     #[arg(long)]
     pub steps: Option<usize>,
     /// Plant counts to measure (comma separated; default: 8 per core on the CPU; 10³, 10⁴,
-    /// 10⁵ on a GPU; 10³, 10⁴ on a CPU Vulkan device).
+    /// 10⁵ on the GPU backend).
     #[arg(long, value_delimiter = ',')]
     pub plants: Vec<usize>,
     /// GPU adapter (substring of its name).

@@ -112,12 +112,10 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
                 None if cpu_device => with_steps(24),
                 None => p.clone(),
             };
-            let counts = if !a.plants.is_empty() {
-                a.plants.clone()
-            } else if cpu_device {
-                vec![1_000, 10_000]
-            } else {
+            let counts = if a.plants.is_empty() {
                 vec![1_000, 10_000, 100_000]
+            } else {
+                a.plants.clone()
             };
             for n in counts {
                 let r = crate::backend::gpu::bench(&gpu, &p, n)?;
