@@ -329,6 +329,37 @@ fn attr(dom: &str, name: &str) -> Option<usize> {
     dom[start..end].parse().ok()
 }
 
+/// Chromium, or `None` after printing that the test skipped (a failure when
+/// `EDFJ_REQUIRE_CHROMIUM` is set).
+fn chromium_or_skip() -> Option<PathBuf> {
+    let exe = chromium();
+    if exe.is_none() {
+        if std::env::var_os("EDFJ_REQUIRE_CHROMIUM").is_some() {
+            panic!("chromium not found and EDFJ_REQUIRE_CHROMIUM is set");
+        }
+        eprintln!("SKIPPED: chromium not found (set EDFJ_REQUIRE_CHROMIUM to make this fail)");
+    }
+    exe
+}
+
+/// Renders `url` and returns the page's (data-images-ok, data-images-total).
+fn rendered_images(exe: &Path, url: &str, dir: &Path) -> (Option<usize>, Option<usize>) {
+    let profile = tempfile::tempdir().unwrap();
+    let dom_file = dir.join("dom.html");
+    run_chromium(
+        exe,
+        profile.path(),
+        &["--virtual-time-budget=5000".into(), "--dump-dom".into()],
+        url,
+        &dom_file,
+    );
+    let dom = std::fs::read_to_string(&dom_file).unwrap();
+    (
+        attr(&dom, "data-images-ok"),
+        attr(&dom, "data-images-total"),
+    )
+}
+
 #[test]
 fn report_renders_in_headless_chromium() {
     let (dir, _guard) = out_dir();
@@ -345,27 +376,12 @@ fn report_renders_in_headless_chromium() {
     assert!(!html.contains("http://") && !html.contains("https://"));
     assert_eq!(html.matches("<img ").count(), n_figs);
 
-    let Some(exe) = chromium() else {
-        if std::env::var_os("EDFJ_REQUIRE_CHROMIUM").is_some() {
-            panic!("chromium not found and EDFJ_REQUIRE_CHROMIUM is set");
-        }
-        eprintln!("SKIPPED: chromium not found (set EDFJ_REQUIRE_CHROMIUM to make this fail)");
+    let Some(exe) = chromium_or_skip() else {
         return;
     };
     let url = format!("file://{}", page.canonicalize().unwrap().display());
 
-    let profile = tempfile::tempdir().unwrap();
-    let dom_file = dir.join("dom.html");
-    run_chromium(
-        &exe,
-        profile.path(),
-        &["--virtual-time-budget=5000".into(), "--dump-dom".into()],
-        &url,
-        &dom_file,
-    );
-    let dom = std::fs::read_to_string(&dom_file).unwrap();
-    let ok = attr(&dom, "data-images-ok");
-    let total = attr(&dom, "data-images-total");
+    let (ok, total) = rendered_images(&exe, &url, &dir);
     assert_eq!(total, Some(n_figs), "data-images-total in the rendered DOM");
     assert_eq!(ok, Some(n_figs), "data-images-ok in the rendered DOM");
 
@@ -419,32 +435,11 @@ fn campaign_report_renders_with_every_histogram_visible() {
     let n_imgs = html.matches("<img ").count();
     // 15 histograms (5 metrics × 3 joints) plus one scatter per metric with a defined ρ.
     assert!(n_imgs >= 15, "only {n_imgs} images in the campaign report");
-    let Some(exe) = chromium() else {
-        if std::env::var_os("EDFJ_REQUIRE_CHROMIUM").is_some() {
-            panic!("chromium not found and EDFJ_REQUIRE_CHROMIUM is set");
-        }
-        eprintln!("SKIPPED: chromium not found (set EDFJ_REQUIRE_CHROMIUM to make this fail)");
+    let Some(exe) = chromium_or_skip() else {
         return;
     };
     let url = format!("file://{}", page.canonicalize().unwrap().display());
-    let profile = tempfile::tempdir().unwrap();
-    let dom_file = dir.path().join("dom.html");
-    run_chromium(
-        &exe,
-        profile.path(),
-        &["--virtual-time-budget=5000".into(), "--dump-dom".into()],
-        &url,
-        &dom_file,
-    );
-    let dom = std::fs::read_to_string(&dom_file).unwrap();
-    assert_eq!(
-        attr(&dom, "data-images-total"),
-        Some(n_imgs),
-        "images in the rendered DOM"
-    );
-    assert_eq!(
-        attr(&dom, "data-images-ok"),
-        Some(n_imgs),
-        "images that decoded and have a size"
-    );
+    let (ok, total) = rendered_images(&exe, &url, dir.path());
+    assert_eq!(total, Some(n_imgs), "images in the rendered DOM");
+    assert_eq!(ok, Some(n_imgs), "images that decoded and have a size");
 }

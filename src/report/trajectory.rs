@@ -5,6 +5,11 @@ use crate::sim::run::TraceRow;
 use std::io::{self, Write};
 use std::path::Path;
 
+/// The default decimation of `trajectory.csv`: one row per millisecond of simulated time.
+pub fn default_trace_every(dt: f64) -> usize {
+    ((1e-3 / dt).round() as usize).max(1)
+}
+
 /// Column names of `trajectory.csv`, in order.
 pub fn trajectory_header() -> Vec<String> {
     let mut h = vec!["t".to_string()];

@@ -86,7 +86,7 @@ pub fn run(a: ReplayArgs) -> Result<(), CliError> {
     })?;
     let every = a
         .trace_every
-        .unwrap_or_else(|| ((1e-3 / params.simulation.dt).round() as usize).max(1));
+        .unwrap_or_else(|| trajectory::default_trace_every(params.simulation.dt));
     let out = backend.simulate_traced(&params, every)?;
 
     let stage = Staged::new(&a.out).map_err(io_err(&a.out))?;

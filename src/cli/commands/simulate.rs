@@ -21,7 +21,7 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
     let p = &scn.run;
     let every = a
         .trace_every
-        .unwrap_or_else(|| ((1e-3 / p.simulation.dt).round() as usize).max(1));
+        .unwrap_or_else(|| trajectory::default_trace_every(p.simulation.dt));
 
     let start = Instant::now();
     let out = backend.simulate_traced(p, every)?;
