@@ -6,7 +6,8 @@
 //!
 //! - [`model`]: the arm, the actual plant, reference and disturbance signals.
 //! - [`control`]: SRWNNs and the DSC controller with its adaptation laws.
-//! - [`sim`]: the state layout, RK4 with held memories, one run and its metrics.
+//! - [`layout`]: the closed-loop state vector (a leaf: every other module reads it).
+//! - [`sim`]: RK4 with held memories, one run and its metrics.
 //! - [`scenario`]: scenario files, validation with key paths, `--set` overrides.
 //! - [`campaign`]: `[uncertainty]`, `[sampling]` and `[spec]`: which plants a campaign runs.
 //! - [`report`]: CSV, JSON and figures.
@@ -15,6 +16,7 @@ pub mod backend;
 pub mod campaign;
 pub mod cli;
 pub mod control;
+pub mod layout;
 pub mod model;
 pub mod real;
 pub mod report;

@@ -1,50 +1,170 @@
-//! The floating-point type the closed loop is generic over.
+//! The number types the closed loop is generic over.
 //!
-//! The CPU reference path is one implementation instantiated for `f64` (the reference)
-//! and `f32` (the precision the GPU uses), so the two can be compared plant by plant.
+//! The equations of [`crate::model`], [`crate::control`] and [`crate::sim::closed_loop`] are
+//! written once, against [`Real`], and instantiated for
+//! - `f64`, the reference, and `f32`, the precision the GPU uses ([`Scalar`]: one plant);
+//! - a vector of plants in SIMD lanes (the CPU lane backend);
+//! - a symbolic scalar that records the operations, from which the WGSL step code is
+//!   generated (the GPU backend).
+//!
+//! Everything the equations need is here: arithmetic, `exp`, `sin`, `cos`, `sqrt`, `abs`,
+//! comparisons that yield a [`Real::Mask`], and [`Real::select`] in place of branches on
+//! values (a branch cannot differ between the lanes of one vector). `Real` deliberately
+//! has no ordering and no conversion back to `f64`: those exist only for one plant
+//! ([`Scalar`]).
 
-use nalgebra::RealField;
+use std::fmt::Debug;
+use std::ops::{
+    Add, AddAssign, BitAnd, BitOr, Div, DivAssign, Mul, MulAssign, Neg, Not, Sub, SubAssign,
+};
 
-/// A floating-point scalar usable by the closed loop: `f32` or `f64`.
-pub trait Real: RealField + Copy + Send + Sync + std::fmt::Debug + 'static {
+/// A number type the closed loop can be evaluated in.
+pub trait Real:
+    Copy
+    + Send
+    + Sync
+    + Debug
+    + 'static
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+    + SubAssign
+    + MulAssign
+    + DivAssign
+{
+    /// The result of a comparison: `bool` for one plant, one flag per lane for a vector.
+    type Mask: Copy
+        + Debug
+        + BitAnd<Output = Self::Mask>
+        + BitOr<Output = Self::Mask>
+        + Not<Output = Self::Mask>;
+
+    /// Converts an `f64` constant (rounding to nearest for `f32`; the same value in every
+    /// lane of a vector).
+    fn c(x: f64) -> Self;
+    /// 0.
+    #[inline(always)]
+    fn zero() -> Self {
+        Self::c(0.0)
+    }
+    /// 1.
+    #[inline(always)]
+    fn one() -> Self {
+        Self::c(1.0)
+    }
+    /// A value that the divergence test always rejects, for results that do not exist
+    /// (a mass matrix that is not positive definite): NaN where NaN is reliable (the CPU),
+    /// a huge finite value in WGSL, which lets implementations assume that no NaN occurs.
+    fn invalid() -> Self;
+    /// e^x.
+    fn exp(self) -> Self;
+    /// sin x.
+    fn sin(self) -> Self;
+    /// cos x.
+    fn cos(self) -> Self;
+    /// √x.
+    fn sqrt(self) -> Self;
+    /// |x|.
+    fn abs(self) -> Self;
+    /// `self > other`.
+    fn gt(self, other: Self) -> Self::Mask;
+    /// `self < other`.
+    fn lt(self, other: Self) -> Self::Mask;
+    /// `a` where `m` holds, else `b`.
+    fn select(m: Self::Mask, a: Self, b: Self) -> Self;
+    /// True if `m` may hold anywhere (in some lane). Code may skip work guarded by `m`
+    /// when this is false; a symbolic type answers true (it emits the guarded work with
+    /// [`Real::select`]).
+    fn any(m: Self::Mask) -> bool;
+}
+
+/// One plant's floating-point scalar: `f32` or `f64`, with what the run loop needs
+/// beyond [`Real`] (widening, finiteness, step times).
+pub trait Scalar: Real<Mask = bool> + PartialOrd {
     /// Name used in outputs (`"f32"` or `"f64"`).
     const NAME: &'static str;
-    /// Converts an `f64` constant (rounding to nearest for `f32`).
-    fn c(x: f64) -> Self;
     /// Widens to `f64`.
     fn f64(self) -> f64;
     /// Converts a step index exactly (indices stay below 2^24 for `f32` runs).
     fn from_index(n: usize) -> Self;
+    /// Neither infinite nor NaN.
+    fn is_finite(self) -> bool;
 }
 
-impl Real for f64 {
-    const NAME: &'static str = "f64";
-    #[inline(always)]
-    fn c(x: f64) -> Self {
-        x
-    }
-    #[inline(always)]
-    fn f64(self) -> f64 {
-        self
-    }
-    #[inline(always)]
-    fn from_index(n: usize) -> Self {
-        n as f64
-    }
+macro_rules! scalar_real {
+    ($t:ty, $name:literal) => {
+        impl Real for $t {
+            type Mask = bool;
+            #[inline(always)]
+            fn c(x: f64) -> Self {
+                x as $t
+            }
+            #[inline(always)]
+            fn invalid() -> Self {
+                <$t>::NAN
+            }
+            #[inline(always)]
+            fn exp(self) -> Self {
+                <$t>::exp(self)
+            }
+            #[inline(always)]
+            fn sin(self) -> Self {
+                <$t>::sin(self)
+            }
+            #[inline(always)]
+            fn cos(self) -> Self {
+                <$t>::cos(self)
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                <$t>::sqrt(self)
+            }
+            #[inline(always)]
+            fn abs(self) -> Self {
+                <$t>::abs(self)
+            }
+            #[inline(always)]
+            fn gt(self, other: Self) -> bool {
+                self > other
+            }
+            #[inline(always)]
+            fn lt(self, other: Self) -> bool {
+                self < other
+            }
+            #[inline(always)]
+            fn select(m: bool, a: Self, b: Self) -> Self {
+                if m {
+                    a
+                } else {
+                    b
+                }
+            }
+            #[inline(always)]
+            fn any(m: bool) -> bool {
+                m
+            }
+        }
+
+        impl Scalar for $t {
+            const NAME: &'static str = $name;
+            #[inline(always)]
+            fn f64(self) -> f64 {
+                self as f64
+            }
+            #[inline(always)]
+            fn from_index(n: usize) -> Self {
+                n as $t
+            }
+            #[inline(always)]
+            fn is_finite(self) -> bool {
+                <$t>::is_finite(self)
+            }
+        }
+    };
 }
 
-impl Real for f32 {
-    const NAME: &'static str = "f32";
-    #[inline(always)]
-    fn c(x: f64) -> Self {
-        x as f32
-    }
-    #[inline(always)]
-    fn f64(self) -> f64 {
-        self as f64
-    }
-    #[inline(always)]
-    fn from_index(n: usize) -> Self {
-        n as f32
-    }
-}
+scalar_real!(f64, "f64");
+scalar_real!(f32, "f32");

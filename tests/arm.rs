@@ -4,7 +4,14 @@
 use edfj_mc::model::arm::{ArmCoeffs, ArmTrig};
 use edfj_mc::model::params::ArmParams;
 use edfj_mc::sim::rk4::Rk4Scratch;
+use nalgebra::Matrix3;
 use rand::{Rng, SeedableRng};
+
+/// M(q) as a nalgebra matrix (for eigenvalues and matrix arithmetic).
+fn mass_matrix(arm: &ArmCoeffs<f64>, q: &[f64; 3]) -> Matrix3<f64> {
+    let r = arm.mass_matrix(&ArmTrig::new(q)).rows();
+    Matrix3::from_fn(|i, j| r[i][j])
+}
 
 fn paper_arm(gravity: f64) -> ArmParams {
     ArmParams {
@@ -22,7 +29,7 @@ fn mass_matrix_is_symmetric_positive_definite() {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
     for _ in 0..10_000 {
         let q: [f64; 3] = std::array::from_fn(|_| rng.gen_range(-10.0..10.0));
-        let m = arm.mass_matrix(&ArmTrig::new(&q));
+        let m = mass_matrix(&arm, &q);
         assert_eq!(m, m.transpose(), "M not symmetric at q = {q:?}");
         let eig = m.symmetric_eigen().eigenvalues;
         let min = eig.min();
@@ -64,15 +71,12 @@ fn free_arm_energy_drift(gravity: f64, dt: f64, t_end: f64) -> f64 {
         let q = [x[0], x[1], x[2]];
         let qd = [x[3], x[4], x[5]];
         let tr = ArmTrig::new(&q);
-        let m = arm.mass_matrix(&tr);
         let c = arm.coriolis(&tr, &qd);
         let g = arm.gravity(&tr);
-        let rhs = nalgebra::Vector3::from_fn(|i, _| -c[i] - g[i]);
-        let qdd = m.cholesky().unwrap().solve(&rhs);
+        let rhs = [-c[0] - g[0], -c[1] - g[1], -c[2] - g[2]];
+        let qdd = arm.mass_matrix(&tr).cholesky_solve(&rhs);
         dx[..3].copy_from_slice(&qd);
-        for i in 0..3 {
-            dx[3 + i] = qdd[i];
-        }
+        dx[3..].copy_from_slice(&qdd);
     };
     let energy = |x: &[f64; 6]| {
         let q = [x[0], x[1], x[2]];
@@ -122,8 +126,7 @@ fn coriolis_satisfies_power_identity() {
         let h = 1e-6;
         let qp: [f64; 3] = std::array::from_fn(|i| q[i] + h * qd[i]);
         let qm: [f64; 3] = std::array::from_fn(|i| q[i] - h * qd[i]);
-        let mdot =
-            (arm.mass_matrix(&ArmTrig::new(&qp)) - arm.mass_matrix(&ArmTrig::new(&qm))) / (2.0 * h);
+        let mdot = (mass_matrix(&arm, &qp) - mass_matrix(&arm, &qm)) / (2.0 * h);
         let v = nalgebra::Vector3::from(qd);
         let lhs = c[0] * qd[0] + c[1] * qd[1] + c[2] * qd[2];
         let rhs = 0.5 * v.dot(&(mdot * v));
@@ -132,4 +135,55 @@ fn coriolis_satisfies_power_identity() {
             "q̇ᵀCq̇ = {lhs} vs ½q̇ᵀṀq̇ = {rhs} at q={q:?} q̇={qd:?}"
         );
     }
+}
+
+#[test]
+fn cholesky_solve_is_bit_identical_to_nalgebra() {
+    // The generic solver replaced nalgebra's Cholesky in the reference path; campaigns stay
+    // byte-identical only if it rounds exactly as nalgebra does.
+    let arm = ArmCoeffs::<f64>::new(&paper_arm(9.81));
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(4);
+    for _ in 0..10_000 {
+        let q: [f64; 3] = std::array::from_fn(|_| rng.gen_range(-10.0..10.0));
+        let b: [f64; 3] = std::array::from_fn(|_| rng.gen_range(-100.0..100.0));
+        let ours = arm.mass_matrix(&ArmTrig::new(&q)).cholesky_solve(&b);
+        let m = mass_matrix(&arm, &q);
+        let theirs = m.cholesky().unwrap().solve(&nalgebra::Vector3::from(b));
+        let mv = arm.mass_matrix(&ArmTrig::new(&q)).mul(&b);
+        let mv_na = m * nalgebra::Vector3::from(b);
+        for i in 0..3 {
+            assert_eq!(
+                ours[i].to_bits(),
+                theirs[i].to_bits(),
+                "x[{i}] at q = {q:?}, b = {b:?}: ours {} vs nalgebra {}",
+                ours[i],
+                theirs[i]
+            );
+            assert_eq!(
+                mv[i].to_bits(),
+                mv_na[i].to_bits(),
+                "(M b)[{i}] at q = {q:?}: ours {} vs nalgebra {}",
+                mv[i],
+                mv_na[i]
+            );
+        }
+    }
+}
+
+#[test]
+fn cholesky_solve_flags_an_indefinite_matrix() {
+    use edfj_mc::model::arm::Sym3;
+    let m: Sym3<f64> = Sym3 {
+        a11: 1.0,
+        a12: 2.0,
+        a13: 0.0,
+        a22: 1.0,
+        a23: 0.0,
+        a33: 1.0,
+    };
+    let x = m.cholesky_solve(&[1.0, 1.0, 1.0]);
+    assert!(
+        x.iter().all(|v: &f64| v.is_nan()),
+        "indefinite M gave {x:?}, expected NaN"
+    );
 }

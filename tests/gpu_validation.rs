@@ -356,14 +356,14 @@ fn traced_adaptive_run_matches_cpu() {
         }
         assert!(fails.is_empty(), "trace failures:\n{}", fails.join("\n"));
     }
-    assert_eq!(g.final_state.len(), edfj_mc::sim::layout::STATE_LEN);
+    assert_eq!(g.final_state.len(), edfj_mc::layout::STATE_LEN);
     let c = simulate::<f32>(&p, None);
     for (j, (a, b)) in g
         .final_state
         .iter()
         .zip(&c.final_state)
         .enumerate()
-        .take(edfj_mc::sim::layout::OFF_WR)
+        .take(edfj_mc::layout::OFF_WR)
     {
         assert!(
             (a - b).abs() <= 1e-3 * b.abs().max(1.0),

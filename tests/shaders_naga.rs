@@ -56,7 +56,7 @@ fn full_kernel_validates_and_has_the_entry_point() {
 #[test]
 fn header_carries_the_rust_layout() {
     let h = edfj_mc::backend::gpu::kernel::wgsl_header();
-    for (name, value) in edfj_mc::sim::layout::LAYOUT_CONSTANTS
+    for (name, value) in edfj_mc::layout::LAYOUT_CONSTANTS
         .iter()
         .chain(edfj_mc::backend::gpu::pack::PACK_CONSTANTS)
     {

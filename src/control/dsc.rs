@@ -12,11 +12,11 @@
 //! with the σ-modified adaptation laws of each network and of ĝ.
 
 use super::srwnn;
+use crate::layout::*;
 use crate::model::arm::{ArmCoeffs, ArmTrig};
 use crate::model::params::{ControllerParams, NominalParams};
 use crate::model::signals::RefSample;
 use crate::real::Real;
-use crate::sim::layout::*;
 
 /// Nominal model and gains in precision `T`.
 #[derive(Clone, Copy, Debug)]
@@ -105,6 +105,46 @@ impl<T: Real> ControllerCoeffs<T> {
         }
     }
 
+    /// Visits every coefficient, field by field in declaration order.
+    pub fn visit(&mut self, f: &mut dyn FnMut(&'static str, &mut [T])) {
+        self.arm.visit(f);
+        f("km", &mut self.km);
+        f("inv_km", &mut self.inv_km);
+        f("j", &mut self.j);
+        f("b", &mut self.b);
+        f("inv_h", &mut self.inv_h);
+        f("r", &mut self.r);
+        f("ke", &mut self.ke);
+        f("k", &mut self.k);
+        f("lambda", &mut self.lambda);
+        for g in self.gamma.iter_mut() {
+            f("gamma", g);
+        }
+        f("sigma", &mut self.sigma);
+        f("inv_tau", &mut self.inv_tau);
+    }
+
+    /// A controller whose coefficients are all zero (to be filled by
+    /// [`ControllerCoeffs::visit`]).
+    pub fn zeroed() -> Self {
+        let z = [T::zero(); 3];
+        Self {
+            arm: ArmCoeffs::zeroed(),
+            km: z,
+            inv_km: z,
+            j: z,
+            b: z,
+            inv_h: z,
+            r: z,
+            ke: z,
+            k: [T::zero(); 4],
+            lambda: z,
+            gamma: [z; 4],
+            sigma: [T::zero(); 4],
+            inv_tau: z,
+        }
+    }
+
     /// v1 of the first surface, given Ξ̂r.
     #[inline(always)]
     fn v1(
@@ -119,10 +159,10 @@ impl<T: Real> ControllerCoeffs<T> {
         let m = self.arm.mass_matrix(tr);
         let c = self.arm.coriolis(tr, &qd);
         let g = self.arm.gravity(tr);
-        let inner = nalgebra::Vector3::from_fn(|i, _| {
+        let inner: [T; 3] = std::array::from_fn(|i| {
             -self.k[0] * s1[i] - xi_r[i] + rf.qdd[i] - self.lambda[i] * (qd[i] - rf.qd[i])
         });
-        let mi = m * inner;
+        let mi = m.mul(&inner);
         std::array::from_fn(|i| {
             self.inv_km[i]
                 * (self.km[i] * x[OFF_Q + i] + c[i] + g[i] + self.arm.friction[i] * qd[i] + mi[i])

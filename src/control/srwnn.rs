@@ -10,8 +10,8 @@
 //! Θ = ∂y/∂W with the memories μ held constant; the products P_k = Π_{l≠k} φ(z_l) are
 //! built from prefix and suffix products, never by dividing by φ_k.
 
+use crate::layout::{w_a, w_d, w_m, w_out, w_theta};
 use crate::real::Real;
-use crate::sim::layout::{w_a, w_d, w_m, w_out, w_theta};
 
 /// Output of one network.
 #[inline(always)]

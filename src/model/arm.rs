@@ -6,7 +6,6 @@
 
 use super::params::ArmParams;
 use crate::real::Real;
-use nalgebra::Matrix3;
 
 /// Constants of one arm, precomputed from its masses, lengths and inertias.
 #[derive(Clone, Copy, Debug)]
@@ -87,9 +86,26 @@ impl<T: Real> ArmCoeffs<T> {
         }
     }
 
+    /// Visits every coefficient, field by field in declaration order (see
+    /// [`crate::sim::closed_loop::ClosedLoop::coeffs`]).
+    pub fn visit(&mut self, f: &mut dyn FnMut(&'static str, &mut [T])) {
+        f("d", &mut self.d);
+        f("gc", &mut self.gc);
+        f("friction", &mut self.friction);
+    }
+
+    /// An arm whose coefficients are all zero (to be filled by [`ArmCoeffs::visit`]).
+    pub fn zeroed() -> Self {
+        Self {
+            d: [T::zero(); 6],
+            gc: [T::zero(); 3],
+            friction: [T::zero(); 3],
+        }
+    }
+
     /// Inertia matrix M(q) (kg m²), symmetric.
     #[inline(always)]
-    pub fn mass_matrix(&self, tr: &ArmTrig<T>) -> Matrix3<T> {
+    pub fn mass_matrix(&self, tr: &ArmTrig<T>) -> Sym3<T> {
         let [d1, d2, d3, d4, d5, d6] = self.d;
         let two = T::c(2.0);
         let m33 = two * d3;
@@ -98,7 +114,14 @@ impl<T: Real> ArmCoeffs<T> {
         let m13 = m33 + d5 * tr.c23 + d6 * tr.c3;
         let m12 = two * (d2 + d3) + d4 * tr.c2 + d5 * tr.c23 + two * d6 * tr.c3;
         let m11 = two * (d1 + d2 + d3) + two * d4 * tr.c2 + two * d5 * tr.c23 + two * d6 * tr.c3;
-        Matrix3::new(m11, m12, m13, m12, m22, m23, m13, m23, m33)
+        Sym3 {
+            a11: m11,
+            a12: m12,
+            a13: m13,
+            a22: m22,
+            a23: m23,
+            a33: m33,
+        }
     }
 
     /// ∂M/∂q2 and ∂M/∂q3 (M does not depend on q1), as the six upper entries
@@ -161,8 +184,80 @@ impl<T: Real> ArmCoeffs<T> {
 
     /// Kinetic energy ½ q̇ᵀ M q̇ (J).
     pub fn kinetic(&self, tr: &ArmTrig<T>, qd: &[T; 3]) -> T {
-        let m = self.mass_matrix(tr);
-        let v = nalgebra::Vector3::new(qd[0], qd[1], qd[2]);
-        T::c(0.5) * v.dot(&(m * v))
+        let mv = self.mass_matrix(tr).mul(qd);
+        T::c(0.5) * (qd[0] * mv[0] + qd[1] * mv[1] + qd[2] * mv[2])
+    }
+}
+
+/// A symmetric 3×3 matrix by its six upper entries.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sym3<T> {
+    /// Entry (1, 1).
+    pub a11: T,
+    /// Entries (1, 2) and (2, 1).
+    pub a12: T,
+    /// Entries (1, 3) and (3, 1).
+    pub a13: T,
+    /// Entry (2, 2).
+    pub a22: T,
+    /// Entries (2, 3) and (3, 2).
+    pub a23: T,
+    /// Entry (3, 3).
+    pub a33: T,
+}
+
+impl<T: Real> Sym3<T> {
+    /// The full matrix, row by row.
+    pub fn rows(&self) -> [[T; 3]; 3] {
+        [
+            [self.a11, self.a12, self.a13],
+            [self.a12, self.a22, self.a23],
+            [self.a13, self.a23, self.a33],
+        ]
+    }
+
+    /// The product with `v`, each entry summed left to right (the order of nalgebra's
+    /// matrix-vector product, which the reference path used before it was made generic).
+    #[inline(always)]
+    pub fn mul(&self, v: &[T; 3]) -> [T; 3] {
+        [
+            self.a11 * v[0] + self.a12 * v[1] + self.a13 * v[2],
+            self.a12 * v[0] + self.a22 * v[1] + self.a23 * v[2],
+            self.a13 * v[0] + self.a23 * v[1] + self.a33 * v[2],
+        ]
+    }
+
+    /// Solves M x = b by Cholesky factorisation M = L Lᵀ, in the operation order of
+    /// nalgebra's `Cholesky::new` and `solve` (column updates, then forward and backward
+    /// substitution; `tests/arm.rs` checks bit equality). Where M is not positive
+    /// definite (a pivot ≤ 0, impossible for positive masses) every entry is
+    /// [`Real::invalid`], which the integrator reports as divergence.
+    #[inline(always)]
+    pub fn cholesky_solve(&self, b: &[T; 3]) -> [T; 3] {
+        let zero = T::zero();
+        let l11 = self.a11.sqrt();
+        let l21 = self.a12 / l11;
+        let l31 = self.a13 / l11;
+        let a22 = self.a22 + (-l21) * l21;
+        let a32 = self.a23 + (-l21) * l31;
+        let l22 = a22.sqrt();
+        let l32 = a32 / l22;
+        let a33 = (self.a33 + (-l31) * l31) + (-l32) * l32;
+        let l33 = a33.sqrt();
+        // L y = b
+        let y1 = b[0] / l11;
+        let y2 = (b[1] - l21 * y1) / l22;
+        let y3 = ((b[2] - l31 * y1) - l32 * y2) / l33;
+        // Lᵀ x = y
+        let x3 = y3 / l33;
+        let x2 = (y2 - l32 * x3) / l22;
+        let x1 = (y1 - (l21 * x2 + l31 * x3)) / l11;
+        let ok = self.a11.gt(zero) & a22.gt(zero) & a33.gt(zero);
+        let bad = T::invalid();
+        [
+            T::select(ok, x1, bad),
+            T::select(ok, x2, bad),
+            T::select(ok, x3, bad),
+        ]
     }
 }

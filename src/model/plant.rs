@@ -9,9 +9,8 @@
 use super::arm::{ArmCoeffs, ArmTrig};
 use super::params::ActualParams;
 use super::signals::DistSample;
+use crate::layout::*;
 use crate::real::Real;
-use crate::sim::layout::*;
-use nalgebra::Vector3;
 
 /// The actual plant's constants in precision `T`.
 #[derive(Clone, Copy, Debug)]
@@ -49,9 +48,36 @@ impl<T: Real> PlantCoeffs<T> {
         }
     }
 
+    /// Visits every coefficient, field by field in declaration order.
+    pub fn visit(&mut self, f: &mut dyn FnMut(&'static str, &mut [T])) {
+        self.arm.visit(f);
+        f("km", &mut self.km);
+        f("inv_j", &mut self.inv_j);
+        f("b", &mut self.b);
+        f("h", &mut self.h);
+        f("r", &mut self.r);
+        f("ke", &mut self.ke);
+        f("inv_l", &mut self.inv_l);
+    }
+
+    /// A plant whose coefficients are all zero (to be filled by [`PlantCoeffs::visit`]).
+    pub fn zeroed() -> Self {
+        let z = [T::zero(); 3];
+        Self {
+            arm: ArmCoeffs::zeroed(),
+            km: z,
+            inv_j: z,
+            b: z,
+            h: z,
+            r: z,
+            ke: z,
+            inv_l: z,
+        }
+    }
+
     /// Writes the derivatives of the 15 plant states into `dx`. `tr` holds the functions
-    /// of x1 = q. A singular M̄ (impossible for positive masses) yields NaN, which the
-    /// integrator reports as divergence.
+    /// of x1 = q. A singular M̄ (impossible for positive masses) yields
+    /// [`Real::invalid`], which the integrator reports as divergence.
     #[inline(always)]
     pub fn derivatives(
         &self,
@@ -66,15 +92,12 @@ impl<T: Real> PlantCoeffs<T> {
         let m = self.arm.mass_matrix(tr);
         let c = self.arm.coriolis(tr, &qd);
         let g = self.arm.gravity(tr);
-        let mut rhs = Vector3::zeros();
+        let mut rhs = [T::zero(); 3];
         for i in 0..3 {
             let defl = x[OFF_QM + i] - q[i];
             rhs[i] = self.km[i] * defl - c[i] - g[i] - self.arm.friction[i] * qd[i] - dist.r[i];
         }
-        let qdd = match m.cholesky() {
-            Some(ch) => ch.solve(&rhs),
-            None => Vector3::repeat(T::c(f64::NAN)),
-        };
+        let qdd = m.cholesky_solve(&rhs);
         for i in 0..3 {
             let defl = x[OFF_QM + i] - q[i];
             dx[OFF_Q + i] = qd[i];

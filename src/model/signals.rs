@@ -36,6 +36,23 @@ impl<T: Real> Reference<T> {
         }
     }
 
+    /// Visits every coefficient, field by field in declaration order.
+    pub fn visit(&mut self, f: &mut dyn FnMut(&'static str, &mut [T])) {
+        f("amplitude", &mut self.amplitude);
+        f("omega", &mut self.omega);
+        f("phase", &mut self.phase);
+    }
+
+    /// A reference whose coefficients are all zero.
+    pub fn zeroed() -> Self {
+        let z = [T::zero(); 3];
+        Self {
+            amplitude: z,
+            omega: z,
+            phase: z,
+        }
+    }
+
     /// Evaluates the reference and its analytic derivatives.
     #[inline(always)]
     pub fn at(&self, t: T) -> RefSample<T> {
@@ -95,9 +112,35 @@ impl<T: Real> DisturbanceWindow<T> {
             target: [on(d.target.r), on(d.target.a), on(d.target.e)],
         }
     }
+
+    /// Visits every coefficient, field by field in declaration order.
+    pub fn visit(&mut self, f: &mut dyn FnMut(&'static str, &mut [T])) {
+        f("t_on", std::slice::from_mut(&mut self.t_on));
+        f("t_off", std::slice::from_mut(&mut self.t_off));
+        f("bias", &mut self.bias);
+        f("amplitude", &mut self.amplitude);
+        f("omega", &mut self.omega);
+        f("phase", &mut self.phase);
+        f("target", &mut self.target);
+    }
+
+    /// A window that is never open (t_on = t_off = 0) and contributes nothing: the
+    /// padding of a plant with fewer windows than others evaluated with it.
+    pub fn closed() -> Self {
+        let z = [T::zero(); 3];
+        Self {
+            t_on: T::zero(),
+            t_off: T::zero(),
+            bias: z,
+            amplitude: z,
+            omega: z,
+            phase: z,
+            target: z,
+        }
+    }
 }
 
-/// Sum of all windows at time `t`.
+/// Sum of all windows at time `t` (open windows: t_on < t < t_off).
 #[inline(always)]
 pub fn disturbance_at<T: Real>(windows: &[DisturbanceWindow<T>], t: T) -> DistSample<T> {
     let mut s = DistSample {
@@ -106,12 +149,13 @@ pub fn disturbance_at<T: Real>(windows: &[DisturbanceWindow<T>], t: T) -> DistSa
         e: [T::zero(); 3],
     };
     for w in windows {
-        if t > w.t_on && t < w.t_off {
+        let on = t.gt(w.t_on) & t.lt(w.t_off);
+        if T::any(on) {
             for i in 0..3 {
                 let v = w.bias[i] + w.amplitude[i] * (w.omega[i] * t + w.phase[i]).sin();
-                s.r[i] += w.target[0] * v;
-                s.a[i] += w.target[1] * v;
-                s.e[i] += w.target[2] * v;
+                s.r[i] = T::select(on, s.r[i] + w.target[0] * v, s.r[i]);
+                s.a[i] = T::select(on, s.a[i] + w.target[1] * v, s.a[i]);
+                s.e[i] = T::select(on, s.e[i] + w.target[2] * v, s.e[i]);
             }
         }
     }

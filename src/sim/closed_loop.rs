@@ -3,12 +3,12 @@
 
 use crate::control::dsc::{ControlOut, ControllerCoeffs};
 use crate::control::srwnn;
+use crate::layout::*;
 use crate::model::arm::ArmTrig;
 use crate::model::params::RunParams;
 use crate::model::plant::PlantCoeffs;
 use crate::model::signals::{disturbance_at, DisturbanceWindow, RefSample, Reference};
 use crate::real::Real;
-use crate::sim::layout::*;
 
 /// One closed loop (controller + plant + signals) in precision `T`.
 #[derive(Clone, Debug)]
@@ -48,6 +48,58 @@ impl<T: Real> ClosedLoop<T> {
                 .collect(),
             g_hat0: p.controller.g_hat0.map(T::c),
         }
+    }
+
+    /// Visits every coefficient in a fixed order: controller, plant, reference, each
+    /// disturbance window, ĝ(0). The name is the field's (`"km"`, `"inv_l"`, …).
+    pub fn visit(&mut self, f: &mut dyn FnMut(&'static str, &mut [T])) {
+        self.ctrl.visit(f);
+        self.plant.visit(f);
+        self.reference.visit(f);
+        for w in self.disturbances.iter_mut() {
+            w.visit(f);
+        }
+        f("g_hat0", &mut self.g_hat0);
+    }
+
+    /// A closed loop with `n_dist` disturbance windows and every coefficient zero.
+    pub fn zeroed(n_dist: usize) -> Self {
+        Self {
+            ctrl: ControllerCoeffs::zeroed(),
+            plant: PlantCoeffs::zeroed(),
+            reference: Reference::zeroed(),
+            disturbances: vec![DisturbanceWindow::closed(); n_dist],
+            g_hat0: [T::zero(); 3],
+        }
+    }
+
+    /// Number of coefficients of a closed loop with `n_dist` disturbance windows.
+    pub fn n_coeffs(n_dist: usize) -> usize {
+        let mut n = 0;
+        Self::zeroed(n_dist).visit(&mut |_, v| n += v.len());
+        n
+    }
+
+    /// Every coefficient, flattened in [`ClosedLoop::visit`] order: what the GPU kernel
+    /// reads per plant, and what the lane backend transposes across plants.
+    pub fn coeffs(&self) -> Vec<T> {
+        let mut out = Vec::with_capacity(Self::n_coeffs(self.disturbances.len()));
+        self.clone().visit(&mut |_, v| out.extend_from_slice(v));
+        out
+    }
+
+    /// The inverse of [`ClosedLoop::coeffs`]. Panics unless `c` has
+    /// [`ClosedLoop::n_coeffs`]`(n_dist)` entries.
+    pub fn from_coeffs(n_dist: usize, c: &[T]) -> Self {
+        assert_eq!(c.len(), Self::n_coeffs(n_dist), "coefficient count");
+        let mut cl = Self::zeroed(n_dist);
+        let mut it = c.iter();
+        cl.visit(&mut |_, v| {
+            for x in v.iter_mut() {
+                *x = *it.next().expect("counted above");
+            }
+        });
+        cl
     }
 
     /// The state at t = 0: plant at rest at zero, initial weights, ĝ(0), μ = 0, and the
@@ -115,5 +167,26 @@ impl<T: Real> ClosedLoop<T> {
                 &xe,
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::{load_str, PAPER_TOML};
+
+    #[test]
+    fn coefficients_round_trip() {
+        let p = load_str(PAPER_TOML, "paper", &[]).unwrap().run;
+        let cl = ClosedLoop::<f64>::new(&p);
+        let c = cl.coeffs();
+        assert_eq!(c.len(), ClosedLoop::<f64>::n_coeffs(p.disturbances.len()));
+        let back = ClosedLoop::<f64>::from_coeffs(p.disturbances.len(), &c);
+        assert_eq!(
+            back.coeffs(),
+            c,
+            "from_coeffs(coeffs()) changed a coefficient"
+        );
+        assert_eq!(format!("{back:?}"), format!("{cl:?}"));
     }
 }

@@ -2,11 +2,11 @@
 //! detection and an optional decimated trace.
 
 use super::closed_loop::ClosedLoop;
-use super::layout::*;
 use super::metrics::{MetricsAcc, RunMetrics, DIVERGENCE_BOUND};
 use super::rk4::Rk4Scratch;
+use crate::layout::*;
 use crate::model::params::RunParams;
-use crate::real::Real;
+use crate::real::Scalar;
 use serde::Serialize;
 
 /// One row of `trajectory.csv` (units: rad, A, V, H).
@@ -53,11 +53,15 @@ pub struct RunOutput {
     pub final_state: Vec<f64>,
 }
 
-fn norm<T: Real>(w: &[T]) -> f64 {
+fn norm<T: Scalar>(w: &[T]) -> f64 {
     w.iter().map(|v| v.f64() * v.f64()).sum::<f64>().sqrt()
 }
 
-fn trace_row<T: Real>(t: f64, x: &[T; STATE_LEN], out: &super::closed_loop::RhsOut<T>) -> TraceRow {
+fn trace_row<T: Scalar>(
+    t: f64,
+    x: &[T; STATE_LEN],
+    out: &super::closed_loop::RhsOut<T>,
+) -> TraceRow {
     let g = |off: usize| -> [f64; 3] { std::array::from_fn(|i| x[off + i].f64()) };
     let f = |a: &[T; 3]| -> [f64; 3] { a.map(|v| v.f64()) };
     let q = g(OFF_Q);
@@ -82,7 +86,7 @@ fn trace_row<T: Real>(t: f64, x: &[T; STATE_LEN], out: &super::closed_loop::RhsO
 
 /// True when the state is no longer a sane trajectory.
 #[inline]
-fn is_diverged<T: Real>(x: &[T; STATE_LEN], mu: &[T; MEM_LEN]) -> bool {
+fn is_diverged<T: Scalar>(x: &[T; STATE_LEN], mu: &[T; MEM_LEN]) -> bool {
     let bound = T::c(DIVERGENCE_BOUND);
     x[..OFF_WR]
         .iter()
@@ -93,7 +97,7 @@ fn is_diverged<T: Real>(x: &[T; STATE_LEN], mu: &[T; MEM_LEN]) -> bool {
 
 /// Integrates one closed loop in precision `T`. `trace_every = Some(k)` records every
 /// k-th sample and the last one.
-pub fn simulate<T: Real>(p: &RunParams, trace_every: Option<usize>) -> RunOutput {
+pub fn simulate<T: Scalar>(p: &RunParams, trace_every: Option<usize>) -> RunOutput {
     let cl = ClosedLoop::<T>::new(p);
     simulate_loop(
         &cl,
@@ -110,7 +114,7 @@ pub fn simulate<T: Real>(p: &RunParams, trace_every: Option<usize>) -> RunOutput
 /// instruction sets and chosen at run time (about 1.7× faster). Rust never contracts a·b + c
 /// into a fused multiply-add on its own, so both versions give bit-identical results
 /// (checked by `tests/closed_loop.rs`).
-pub fn simulate_loop<T: Real>(
+pub fn simulate_loop<T: Scalar>(
     cl: &ClosedLoop<T>,
     dt: f64,
     n_steps: usize,
@@ -128,7 +132,7 @@ pub fn simulate_loop<T: Real>(
 /// [`simulate_loop`] compiled for AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn simulate_loop_avx2<T: Real>(
+unsafe fn simulate_loop_avx2<T: Scalar>(
     cl: &ClosedLoop<T>,
     dt: f64,
     n_steps: usize,
@@ -140,7 +144,7 @@ unsafe fn simulate_loop_avx2<T: Real>(
 
 /// [`simulate_loop`] for any processor (the baseline instruction set).
 #[inline(always)]
-pub fn simulate_loop_portable<T: Real>(
+pub fn simulate_loop_portable<T: Scalar>(
     cl: &ClosedLoop<T>,
     dt: f64,
     n_steps: usize,

@@ -2,13 +2,13 @@
 //! shares every layout constant with Rust, and the compute pipeline.
 //!
 //! The source is `wgsl_header()` followed by the pieces in [`SHADER_PIECES`] order. The
-//! header holds [`crate::sim::layout::wgsl_header`], the packing constants of
+//! header holds [`crate::layout::wgsl_header`], the packing constants of
 //! [`super::pack`], the workgroup size, the divergence bound and the SRWNN weight-offset
 //! functions, the latter generated from `layout::w_a` … `layout::w_out` (checked to be
 //! affine in `n` and `k`), so no number is copied into WGSL by hand.
 
 use super::pack::PACK_CONSTANTS;
-use crate::sim::layout::{self, NA_IN, NE_IN, NR_IN};
+use crate::layout::{self, NA_IN, NE_IN, NR_IN};
 use crate::sim::metrics::DIVERGENCE_BOUND;
 
 /// Invocations per workgroup (one plant each).

@@ -25,8 +25,8 @@ pub mod kernel;
 pub mod pack;
 
 use super::{Backend, BackendError, Precision};
+use crate::layout::{OFF_GHAT, STATE_LEN};
 use crate::model::params::RunParams;
-use crate::sim::layout::{OFF_GHAT, STATE_LEN};
 use crate::sim::metrics::RunMetrics;
 use crate::sim::run::{RunOutput, TraceRow};
 use context::GpuContext;
@@ -179,7 +179,7 @@ impl GpuBackend {
                     params: self.buffer("params", PARAM_LEN * cap, st),
                     iparams: self.buffer("iparams", IPARAM_LEN * cap, st),
                     state: self.buffer("state", STATE_LEN * cap, st),
-                    mem: self.buffer("memory", crate::sim::layout::MEM_LEN * cap, st),
+                    mem: self.buffer("memory", crate::layout::MEM_LEN * cap, st),
                     acc: self.buffer("acc", ACC_LEN * cap, st),
                     stat: self.buffer("status", ST_LEN * cap, st),
                     no_trace: self.buffer("no trace", TRACE_ROW_LEN, st),

@@ -1,5 +1,5 @@
 //! Per-plant parameter packing and the layouts of the device buffers that are not the
-//! closed-loop state (that one is [`crate::sim::layout`]).
+//! closed-loop state (that one is [`crate::layout`]).
 //!
 //! A plant's f32 parameters are the fields of [`ClosedLoop::<f32>::new`] flattened in the
 //! order of the `P_*` constants below, so every coefficient (d1..d6, gravity coefficients,

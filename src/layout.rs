@@ -113,7 +113,7 @@ pub const LAYOUT_CONSTANTS: &[(&str, usize)] = &[
 /// The layout as WGSL `const` declarations (`const STATE_LEN: u32 = 360u;` …), prepended
 /// to each shader by the GPU backend.
 pub fn wgsl_header() -> String {
-    let mut s = String::from("// Generated from src/sim/layout.rs: do not edit.\n");
+    let mut s = String::from("// Generated from src/layout.rs: do not edit.\n");
     for (name, value) in LAYOUT_CONSTANTS {
         s.push_str(&format!("const {name}: u32 = {value}u;\n"));
     }
