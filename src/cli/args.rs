@@ -128,8 +128,11 @@ pub struct RunArgs {
     /// Sampling seed (same as `--set sampling.seed=S`).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Run shard s of S (plants ⌊sN/S⌋..⌊(s+1)N/S⌋); default from SLURM_ARRAY_TASK_ID and
-    /// SLURM_ARRAY_TASK_COUNT when both are set, else the whole campaign.
+    /// Run shard s of S (plants ⌊sN/S⌋..⌊(s+1)N/S⌋). Without it: from Slurm's
+    /// SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT when both are set, else from a Kubernetes
+    /// indexed Job's JOB_COMPLETION_INDEX with the count in EDFJ_SHARD_COUNT (one without the
+    /// other is an error), else the whole campaign. --shard wins over Slurm, Slurm over
+    /// Kubernetes.
     #[arg(long, value_name = "s/S")]
     pub shard: Option<String>,
     /// Overwrite an output directory that holds results or an interrupted run.

@@ -2,21 +2,17 @@
 
 use super::select_backend;
 use crate::campaign::engine::{self, Campaign, RunOptions};
-use crate::campaign::shard::Shard;
+use crate::campaign::shard::{self, Shard, ShardSource};
 use crate::cli::args::RunArgs;
 use crate::cli::CliError;
 
-/// The shard from `--shard`, else from Slurm's array variables, else the whole campaign.
-pub fn resolve_shard(flag: Option<&str>) -> Result<Shard, CliError> {
-    if let Some(s) = flag {
-        return Shard::parse(s).map_err(|e| CliError::BadInput(format!("--shard {e}")));
-    }
-    let id = std::env::var("SLURM_ARRAY_TASK_ID").ok();
-    let count = std::env::var("SLURM_ARRAY_TASK_COUNT").ok();
-    match Shard::from_slurm(id.as_deref(), count.as_deref()) {
-        Some(r) => r.map_err(CliError::BadInput),
-        None => Ok(Shard::WHOLE),
-    }
+/// The shard from `--shard`, else from Slurm's array variables, else from a Kubernetes
+/// indexed Job's (see [`shard::resolve`]), else the whole campaign.
+pub fn resolve_shard(flag: Option<&str>) -> Result<(Shard, ShardSource), CliError> {
+    // A variable that is set but not Unicode reads as its lossy text (and so fails to parse)
+    // rather than as unset.
+    let env = |k: &str| std::env::var_os(k).map(|v| v.to_string_lossy().into_owned());
+    shard::resolve(flag, env).map_err(CliError::BadInput)
 }
 
 /// Runs the command.
@@ -36,19 +32,23 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
             "--force and --resume exclude each other".into(),
         ));
     }
-    let shard = resolve_shard(a.shard.as_deref())?;
+    let (shard, source) = resolve_shard(a.shard.as_deref())?;
     let campaign = Campaign::load(&a.scenario.scenario, &sets)?;
     let backend = select_backend(&a.backend)?;
     let n = campaign.plan.plants();
     let range = shard.range(n);
     eprintln!(
-        "campaign {}: {} plants ({} of {n}, shard {shard}), {} sampling, seed {}, on {} {} ({})",
+        "campaign {}: {} plants ({} of {n}, shard {shard}{}), {} sampling, seed {}, on {} {} ({})",
         campaign.name,
         range.len(),
         if range.len() == n {
             "all".to_string()
         } else {
             format!("plants {}..{}", range.start, range.end)
+        },
+        match source {
+            ShardSource::Slurm | ShardSource::Kubernetes => format!(" from {}", source.describe()),
+            ShardSource::Flag | ShardSource::Whole => String::new(),
         },
         campaign.plan.method().as_str(),
         campaign.plan.seed(),
