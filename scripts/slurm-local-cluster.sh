@@ -33,17 +33,30 @@ our_pid() {
   echo "$pid"
 }
 
-# Stops the process of pid file FILE: TERM, then KILL after 10 s.
-stop_pidfile() {
-  local name=$1 file=$2 pid i
-  pid=$(our_pid "$file") || return 0
-  kill -TERM "$pid" 2>/dev/null || return 0
+# Stops the processes of pid files NAME=FILE...: TERM to all, then KILL after 10 s.
+stop_pidfiles() {
+  local arg pid i names=() pids=()
+  for arg in "$@"; do
+    pid=$(our_pid "${arg#*=}") || continue
+    kill -TERM "$pid" 2>/dev/null || continue
+    names+=("${arg%%=*}") pids+=("$pid")
+  done
   for ((i = 0; i < 100; i++)); do
-    [[ -e /proc/$pid ]] || { log "stopped $name (pid $pid)"; return 0; }
+    local alive=0 k
+    for k in "${!pids[@]}"; do
+      [[ -e /proc/${pids[k]} ]] && alive=1
+    done
+    ((alive)) || break
     sleep 0.1
   done
-  log "$name (pid $pid) ignored SIGTERM; killing it"
-  kill -KILL "$pid" 2>/dev/null || true
+  for k in "${!pids[@]}"; do
+    if [[ -e /proc/${pids[k]} ]]; then
+      log "${names[k]} (pid ${pids[k]}) ignored SIGTERM; killing it"
+      kill -KILL "${pids[k]}" 2>/dev/null || true
+    else
+      log "stopped ${names[k]} (pid ${pids[k]})"
+    fi
+  done
 }
 
 stop() {
@@ -61,9 +74,9 @@ stop() {
       done
     fi
   fi
-  stop_pidfile slurmd "$dir/slurmd.pid"
-  stop_pidfile slurmctld "$dir/slurmctld.pid"
-  stop_pidfile munged "$dir/munge/munged.pid"
+  # The Slurm daemons together, then munged (which they use while shutting down).
+  stop_pidfiles slurmd="$dir/slurmd.pid" slurmctld="$dir/slurmctld.pid"
+  stop_pidfiles munged="$dir/munge/munged.pid"
 }
 
 install_if_missing() {
