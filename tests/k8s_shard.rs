@@ -104,10 +104,13 @@ fn shard_flag_then_slurm_then_kubernetes() {
     assert_eq!(plant_range(&kube), (0, 12));
 }
 
+/// Environment variables (name, value).
+type Vars<'a> = &'a [(&'a str, &'a str)];
+
 #[test]
 fn bad_kubernetes_variables_exit_2_naming_them() {
     let dir = tempfile::tempdir().unwrap();
-    let cases: &[(&[(&str, &str)], &[&str])] = &[
+    let cases: &[(Vars, &[&str])] = &[
         (
             &[("JOB_COMPLETION_INDEX", "1")],
             &["JOB_COMPLETION_INDEX", "EDFJ_SHARD_COUNT"],

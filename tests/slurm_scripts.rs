@@ -174,6 +174,9 @@ fn submit_script_takes_the_cpu_count_and_resolves_a_relative_binary() {
     assert_eq!(calls[0].1, format!("EDFJ_MC={}", abs.display()));
 }
 
+/// Environment variables (name, value).
+type Vars<'a> = &'a [(&'a str, &'a str)];
+
 #[test]
 fn submit_script_refuses_bad_input_before_submitting() {
     let slurm = FakeSlurm::new(2);
@@ -181,7 +184,7 @@ fn submit_script_refuses_bad_input_before_submitting() {
     let root = root.to_str().unwrap();
     let bin = env!("CARGO_BIN_EXE_edfj-mc");
     let scn = "scenarios/paper-mc.toml";
-    let cases: &[(&[&str], &[(&str, &str)], &str)] = &[
+    let cases: &[(&[&str], Vars, &str)] = &[
         // The default of 16 CPUs per task cannot run on a 2-CPU cluster: it would pend forever.
         (
             &["4", scn, root],
