@@ -56,8 +56,9 @@ bin=$(realpath -e -- "$bin" 2>/dev/null) || die "EDFJ_MC=${EDFJ_MC:-}: no such f
 [[ -x $bin ]] || die "$bin: not executable"
 export EDFJ_MC=$bin
 
-# A task asking for more CPUs than any node has would stay pending forever.
-if largest=$(timeout 30 sinfo -h -o %c 2>/dev/null | tr -d + | sort -n | tail -1) && [[ $largest =~ ^[0-9]+$ ]]; then
+# A task asking for more CPUs than any node has would stay pending forever. (-e: exact CPU
+# counts, not the minimum of a group followed by "+".)
+if largest=$(timeout 30 sinfo -h -e -o %c 2>/dev/null | sort -n | tail -1) && [[ $largest =~ ^[0-9]+$ ]]; then
   ((cpus <= largest)) ||
     die "EDFJ_CPUS_PER_TASK=$cpus, but the largest node has $largest CPUs; set EDFJ_CPUS_PER_TASK=$largest or less"
 fi

@@ -333,6 +333,33 @@ fn array_and_merge_give_the_unsharded_bytes() {
         return;
     };
     let root = cluster.dir.path().join("campaign");
+    // More CPUs per task than the node has: refused, rather than left pending forever.
+    let cpus: usize = cluster
+        .query("sinfo", &["-h", "-e", "-o", "%c"])
+        .trim()
+        .parse()
+        .unwrap();
+    let o = cluster
+        .cmd("timeout")
+        .args(["60", "bash", "scripts/slurm-submit.sh", "4"])
+        .arg("scenarios/paper-mc.toml")
+        .arg(&root)
+        .env("EDFJ_CPUS_PER_TASK", (cpus + 1).to_string())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    let msg = format!(
+        "EDFJ_CPUS_PER_TASK={}, but the largest node has {cpus} CPUs",
+        cpus + 1
+    );
+    assert!(err.contains(&msg), "{err}");
+    assert_eq!(
+        cluster.query("squeue", &["-h"]).trim(),
+        "",
+        "nothing submitted"
+    );
+
     let (array, merge) = cluster.submit(&root);
     let jobs = cluster.wait_ended(&[&array, &merge], LIMIT);
     for j in &jobs {

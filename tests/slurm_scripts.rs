@@ -56,7 +56,9 @@ impl FakeSlurm {
             log = log.display(),
             n = n.display()
         );
-        let sinfo = format!("#!/usr/bin/env bash\necho 1\necho {cpus}\n");
+        let sinfo = format!(
+            "#!/usr/bin/env bash\n[ \"$*\" = \"-h -e -o %c\" ] || exit 1\necho 1\necho {cpus}\n"
+        );
         for (name, text) in [("sbatch", sbatch), ("sinfo", sinfo)] {
             std::fs::write(bin.join(name), text).unwrap();
             Command::new("chmod")
