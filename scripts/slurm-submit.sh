@@ -79,6 +79,7 @@ done
 merge_cmd+=$(printf '%q ' --out "$root/merged")
 merge=$(sbatch --parsable --dependency="afterok:$array" --kill-on-invalid-dep=yes \
   --job-name=edfj-mc-merge --output="$root/logs/merge-%j.log" "${opts[@]}" \
-  --wrap "$merge_cmd")
+  --wrap "$merge_cmd") ||
+  die "array job $array was submitted but its merge job was not; merge by hand once it is done: $merge_cmd"
 merge=${merge%%;*}
 echo "submitted array job $array ($shards shards) and merge job $merge into $root/merged"

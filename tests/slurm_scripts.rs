@@ -38,7 +38,7 @@ fn array_task_runs_its_shard() {
 }
 
 /// A directory with stand-ins for `sbatch` (records its arguments and `EDFJ_MC`, answers job
-/// ids 4242, 4243...) and `sinfo` (a cluster whose largest node has `cpus` CPUs).
+/// ids 4242, 4243...; refuses the merge job when FAIL_MERGE is set) and `sinfo` (a cluster whose largest node has `cpus` CPUs).
 struct FakeSlurm {
     dir: tempfile::TempDir,
 }
@@ -52,7 +52,7 @@ impl FakeSlurm {
         let n = dir.path().join("n");
         std::fs::write(&n, "4242").unwrap();
         let sbatch = format!(
-            "#!/usr/bin/env bash\nprintf '%s\\n' \"$*\" \"EDFJ_MC=$EDFJ_MC\" >> {log}\nid=$(cat {n}); echo $((id + 1)) > {n}\necho \"$id;cluster\"\n",
+            "#!/usr/bin/env bash\n[[ -n $FAIL_MERGE && $* == *--dependency* ]] && exit 1\nprintf '%s\\n' \"$*\" \"EDFJ_MC=$EDFJ_MC\" >> {log}\nid=$(cat {n}); echo $((id + 1)) > {n}\necho \"$id;cluster\"\n",
             log = log.display(),
             n = n.display()
         );
@@ -251,4 +251,20 @@ fn array_script_refuses_to_run_outside_an_array_or_without_the_binary() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("EDFJ_MC"));
     assert!(!root.exists());
+}
+
+#[test]
+fn submit_script_names_the_array_when_the_merge_cannot_be_submitted() {
+    let slurm = FakeSlurm::new(32);
+    let root = slurm.dir.path().join("r");
+    let args = ["2", "scenarios/paper-mc.toml", root.to_str().unwrap()];
+    let bin = env!("CARGO_BIN_EXE_edfj-mc");
+    let o = slurm.submit(&args, &[("EDFJ_MC", bin), ("FAIL_MERGE", "1")]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("array job 4242 was submitted") && err.contains(" merge "),
+        "{err}"
+    );
+    assert_eq!(slurm.calls().len(), 1);
 }
