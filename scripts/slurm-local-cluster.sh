@@ -192,7 +192,7 @@ start() {
   chmod 0400 "$dir/munge/munge.key"
   munged --socket="$dir/munge/munge.socket" --key-file="$dir/munge/munge.key" \
     --pid-file="$dir/munge/munged.pid" --log-file="$dir/munge/munged.log" \
-    --seed-file="$dir/munge/munged.seed"
+    --seed-file="$dir/munge/munged.seed" --origin=127.0.0.1
   wait_for 100 bash -c "munge -S '$dir/munge/munge.socket' -n | unmunge -S '$dir/munge/munge.socket'" || {
     log "munged does not answer; see $dir/munge/munged.log"
     false
