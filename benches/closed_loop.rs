@@ -1,18 +1,16 @@
 //! `cargo bench`: plant-steps per second of the CPU closed loop (paper scenario, 5000 steps),
-//! one plant on one core and a batch on every core, in f64 and f32. The same figures come
-//! from `edfj-mc bench` (which also measures the GPU backend).
+//! one plant on one core and a batch on every core, in f64 and f32, measured by
+//! [`edfj_mc::bench::measure`] — the same measurement as `edfj-mc bench` (which also
+//! measures the GPU backend).
 
 use edfj_mc::backend::cpu::CpuBackend;
 use edfj_mc::backend::Precision;
-use edfj_mc::cli::commands::bench::measure;
+use edfj_mc::bench::{measure, with_steps, DEFAULT_STEPS};
 use edfj_mc::scenario::{load_str, PAPER_TOML};
 
 fn main() {
-    let mut p = load_str(PAPER_TOML, "paper", &[])
-        .expect("paper scenario")
-        .run;
-    p.simulation.t_end = 5000.0 * p.simulation.dt;
-    p.simulation.t_settle = 0.0;
+    let paper = load_str(PAPER_TOML, "paper", &[]).expect("paper scenario");
+    let p = with_steps(&paper.run, DEFAULT_STEPS);
     let cores = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1);

@@ -10,8 +10,11 @@
 //! - [`scenario`]: scenario files, validation with key paths, `--set` overrides.
 //! - [`campaign`]: `[uncertainty]`, `[sampling]` and `[spec]`: which plants a campaign runs.
 //! - [`report`]: CSV, JSON and figures.
+//! - [`validate`]: the GPU against the CPU reference, with named tolerances.
+//! - [`bench`]: plant-steps per second of a backend.
 
 pub mod backend;
+pub mod bench;
 pub mod campaign;
 pub mod cli;
 pub mod control;
@@ -21,3 +24,4 @@ pub mod report;
 pub mod scenario;
 pub mod sim;
 pub mod stats;
+pub mod validate;

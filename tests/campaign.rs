@@ -2,8 +2,11 @@
 //! checks, kill and resume, replay, statistics recomputed from plants.csv, divergence, and
 //! bad input.
 
+mod common;
+
+use common::{bin, read_csv as parse_csv};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 const SMALL: &[&str] = &[
     "--set",
@@ -13,10 +16,6 @@ const SMALL: &[&str] = &[
     "--backend",
     "cpu",
 ];
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_edfj-mc"))
-}
 
 fn run(args: &[&str]) -> Output {
     let o = bin().args(args).output().unwrap();
@@ -114,16 +113,6 @@ fn threads_and_shards_do_not_change_results() {
         .status
         .success());
     check_refused(&[&shards[0], &other, &shards[2]], "different scenarios");
-}
-
-fn parse_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
-    let mut r = csv::Reader::from_path(path).unwrap();
-    let header = r.headers().unwrap().iter().map(String::from).collect();
-    let rows = r
-        .records()
-        .map(|rec| rec.unwrap().iter().map(String::from).collect())
-        .collect();
-    (header, rows)
 }
 
 /// numpy's default (type 7) quantile, written independently of the library.

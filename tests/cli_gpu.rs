@@ -1,11 +1,10 @@
 //! The GPU backend through the command line: `validate` on a randomised campaign with
 //! diverging plants, and what a user sees without any Vulkan adapter.
 
-use std::process::Command;
+mod common;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_edfj-mc"))
-}
+use common::{bin, gpu_required, skip_without_gpu};
+use std::process::Command;
 
 /// Hides every Vulkan driver from the loader.
 fn without_vulkan(c: &mut Command) -> &mut Command {
@@ -16,8 +15,8 @@ fn without_vulkan(c: &mut Command) -> &mut Command {
 fn have_adapter() -> bool {
     match edfj_mc::backend::gpu::GpuBackend::new(None) {
         Ok(_) => true,
-        Err(e) if std::env::var_os("EDFJ_REQUIRE_GPU").is_none() => {
-            eprintln!("SKIPPED: no GPU adapter ({e}); set EDFJ_REQUIRE_GPU=1 to fail instead");
+        Err(e) if !gpu_required() => {
+            skip_without_gpu(&e);
             false
         }
         Err(e) => panic!("EDFJ_REQUIRE_GPU is set but the GPU backend cannot start: {e}"),

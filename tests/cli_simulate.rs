@@ -1,12 +1,10 @@
 //! The `simulate` command end to end: outputs, figures, and bad input (exit 2, key named,
 //! nothing written).
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_edfj-mc"))
-}
+use common::{bin, read_csv_f64 as read_csv};
+use std::path::{Path, PathBuf};
 
 fn paper_text() -> String {
     std::fs::read_to_string("scenarios/paper.toml").unwrap()
@@ -195,21 +193,6 @@ fn existing_results_are_not_clobbered_without_force() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert_ne!(std::fs::read(out.join("metrics.json")).unwrap(), before);
-}
-
-fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
-    let mut r = csv::Reader::from_path(path).unwrap();
-    let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
-    let rows = r
-        .records()
-        .map(|rec| {
-            rec.unwrap()
-                .iter()
-                .map(|v| v.parse::<f64>().unwrap())
-                .collect()
-        })
-        .collect();
-    (header, rows)
 }
 
 #[test]

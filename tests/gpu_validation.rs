@@ -4,23 +4,22 @@
 //! an adapter a test prints that it skipped, unless `EDFJ_REQUIRE_GPU` is set, in which
 //! case it fails.
 
+mod common;
+
+use common::{gpu_required, scenario, skip_without_gpu};
 use edfj_mc::backend::gpu::{GpuBackend, GpuConfig};
 use edfj_mc::backend::{Backend, BackendError};
+use edfj_mc::campaign::table::metric_columns;
 use edfj_mc::model::params::RunParams;
 use edfj_mc::sim::metrics::RunMetrics;
 use edfj_mc::sim::run::{simulate, RunOutput};
+use edfj_mc::validate::{
+    failures, rel_diff as rel, worst_per_column, TOL_TRACE as TRACE_REL,
+    TOL_VS_CPU_F32 as REL_VS_CPU_F32, TOL_VS_CPU_F64 as REL_VS_CPU_F64,
+};
 use rand::{Rng, SeedableRng};
-use std::path::Path;
 use std::sync::OnceLock;
 use std::time::Instant;
-
-/// GPU f32 vs CPU f32: relative difference of e_max, e_ult, e_rms, u_max, i_max.
-const REL_VS_CPU_F32: f64 = 3e-4;
-/// GPU f32 vs CPU f64.
-const REL_VS_CPU_F64: f64 = 1e-3;
-/// Traced network outputs and weight norms: |GPU − CPU| over the largest |CPU| of the
-/// field and joint.
-const TRACE_REL: f64 = 1e-3;
 
 static GPU: OnceLock<Option<GpuBackend>> = OnceLock::new();
 
@@ -36,8 +35,8 @@ fn gpu() -> Option<&'static GpuBackend> {
                 );
                 Some(b)
             }
-            Err(BackendError::NoAdapter(m)) if std::env::var_os("EDFJ_REQUIRE_GPU").is_none() => {
-                eprintln!("SKIPPED: no GPU adapter ({m}); set EDFJ_REQUIRE_GPU=1 to fail instead");
+            Err(BackendError::NoAdapter(m)) if !gpu_required() => {
+                skip_without_gpu(&m);
                 None
             }
             Err(e) => panic!("cannot open the GPU backend: {e}"),
@@ -46,89 +45,18 @@ fn gpu() -> Option<&'static GpuBackend> {
     .as_ref()
 }
 
-fn scenario(file: &str, sets: &[&str]) -> RunParams {
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    edfj_mc::scenario::load_file(Path::new(file), &sets)
-        .unwrap()
-        .run
-}
-
-fn rel(got: f64, want: f64) -> f64 {
-    if got == want {
-        0.0
-    } else {
-        (got - want).abs() / want.abs().max(f64::MIN_POSITIVE)
-    }
-}
-
-type Field = (&'static str, fn(&RunMetrics) -> [f64; 3]);
-const FIELDS: [Field; 5] = [
-    ("e_max", |m| m.e_max),
-    ("e_ult", |m| m.e_ult),
-    ("e_rms", |m| m.e_rms),
-    ("u_max", |m| m.u_max),
-    ("i_max", |m| m.i_max),
-];
-
-/// Worst relative difference per metric, with the plant, joint and both values.
-#[derive(Clone, Copy, Debug, Default)]
-struct Worst {
-    rel: f64,
-    plant: usize,
-    joint: usize,
-    gpu: f64,
-    cpu: f64,
-}
-
-/// Compares `gpu` with `cpu` plant by plant; returns the failures (as text) and prints
-/// the worst difference of each metric.
+/// Compares `gpu` with `cpu` plant by plant ([`edfj_mc::validate::failures`]); returns the
+/// failures (as text) and prints the worst difference of each metric column.
 fn compare(label: &str, gpu: &[RunMetrics], cpu: &[RunMetrics], tol: f64) -> Vec<String> {
     assert_eq!(gpu.len(), cpu.len());
-    let mut fails = Vec::new();
-    for (i, (g, c)) in gpu.iter().zip(cpu).enumerate() {
-        if g.diverged != c.diverged {
-            fails.push(format!(
-                "{label}: plant {i}: diverged GPU {} (t {:?}, {} steps) vs CPU {} (t {:?}, {} steps)",
-                g.diverged, g.t_diverged, g.steps, c.diverged, c.t_diverged, c.steps
-            ));
+    for (name, worst) in metric_columns().iter().zip(worst_per_column(gpu, cpu)) {
+        if let Some((r, plant)) = worst {
+            eprintln!(
+                "{label}: {name}: worst relative difference {r:.2e} (plant {plant}; tolerance {tol:.0e})"
+            );
         }
     }
-    for (name, f) in FIELDS {
-        let mut worst = Worst::default();
-        let mut bad: Vec<Worst> = Vec::new();
-        for (i, (g, c)) in gpu.iter().zip(cpu).enumerate() {
-            if g.diverged || c.diverged {
-                continue;
-            }
-            for j in 0..3 {
-                let w = Worst {
-                    rel: rel(f(g)[j], f(c)[j]),
-                    plant: i,
-                    joint: j,
-                    gpu: f(g)[j],
-                    cpu: f(c)[j],
-                };
-                if w.rel.is_nan() || w.rel > tol {
-                    bad.push(w);
-                }
-                if w.rel.is_nan() || w.rel > worst.rel {
-                    worst = w;
-                }
-            }
-        }
-        eprintln!(
-            "{label}: {name}: worst relative difference {:.2e} (plant {}, joint {}: GPU {:.9e}, CPU {:.9e}; tolerance {tol:.0e})",
-            worst.rel, worst.plant, worst.joint, worst.gpu, worst.cpu
-        );
-        bad.sort_by(|a, b| b.rel.total_cmp(&a.rel));
-        for w in bad.iter().take(5) {
-            fails.push(format!(
-                "{label}: {name}[{}] of plant {}: GPU {:.9e} CPU {:.9e} relative {:.2e} > {tol:.0e}",
-                w.joint, w.plant, w.gpu, w.cpu, w.rel
-            ));
-        }
-    }
-    fails
+    failures(label, gpu, cpu, tol)
 }
 
 fn check_against_cpu(label: &str, plants: &[RunParams], gpu: &[RunMetrics]) {
@@ -419,10 +347,10 @@ fn bench_throughput() {
         cpu.device()
     );
     for n in counts {
-        let r = edfj_mc::backend::gpu::bench(b, &p, n).unwrap();
+        let r = edfj_mc::bench::measure(b, &p, n, 0, 1).unwrap();
         eprintln!(
             "bench: {} plants × {} steps: {:.3} s wall (warm-up {:.2} s), {:.3e} plant-steps/s on {}",
-            r.plants, r.steps_per_plant, r.wall_s, r.warmup_s, r.plant_steps_per_s, r.device
+            r.plants, r.steps, r.wall_s, r.warmup_s, r.plant_steps_per_s, r.device
         );
     }
 }

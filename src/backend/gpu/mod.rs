@@ -33,7 +33,6 @@ use context::GpuContext;
 use kernel::{Kernel, WG_SIZE};
 use pack::*;
 use std::sync::Mutex;
-use std::time::Instant;
 
 /// Sizes of the work the backend hands the device at once.
 #[derive(Clone, Debug)]
@@ -441,61 +440,4 @@ impl Backend for GpuBackend {
             final_state: out.state0.iter().map(|&v| v as f64).collect(),
         })
     }
-}
-
-/// Throughput of one benchmark run.
-#[derive(Clone, Debug, serde::Serialize)]
-pub struct BenchResult {
-    /// The device, in words.
-    pub device: String,
-    /// Plants simulated.
-    pub plants: usize,
-    /// Steps per plant.
-    pub steps_per_plant: usize,
-    /// Seconds of the warm-up run (one plant, one step: kernel compilation and caches).
-    pub warmup_s: f64,
-    /// Wall time of the full run, packing, upload and readback included (s).
-    pub wall_s: f64,
-    /// plants × steps / wall_s.
-    pub plant_steps_per_s: f64,
-    /// Plants that diverged.
-    pub diverged: usize,
-}
-
-/// Simulates `plants` copies of `p` on `backend` and measures plant-steps per second
-/// (wall time of the whole run, including packing, upload and readback), after a
-/// one-step warm-up that is timed separately.
-pub fn bench(
-    backend: &GpuBackend,
-    p: &RunParams,
-    plants: usize,
-) -> Result<BenchResult, BackendError> {
-    let mut w = p.clone();
-    w.simulation.t_end = w.simulation.dt;
-    let t0 = Instant::now();
-    backend.run_chunk(std::slice::from_ref(&w))?;
-    let warmup_s = t0.elapsed().as_secs_f64();
-    // One chunk's worth of copies, run as often as needed: bounded host memory too.
-    let cap = backend.chunk_capacity(&backend.cfg).min(plants.max(1));
-    let chunk = vec![p.clone(); cap];
-    let t1 = Instant::now();
-    let mut diverged = 0;
-    let mut left = plants;
-    while left > 0 {
-        let k = left.min(cap);
-        let m = backend.run_chunk(&chunk[..k])?;
-        diverged += m.iter().filter(|m| m.diverged).count();
-        left -= k;
-    }
-    let wall_s = t1.elapsed().as_secs_f64();
-    let steps = p.simulation.n_steps();
-    Ok(BenchResult {
-        device: backend.device(),
-        plants,
-        steps_per_plant: steps,
-        warmup_s,
-        wall_s,
-        plant_steps_per_s: (plants * steps) as f64 / wall_s,
-        diverged,
-    })
 }

@@ -1,62 +1,20 @@
-//! `edfj-mc bench`: plant-steps per second of the closed loop on each backend.
+//! `edfj-mc bench`: plant-steps per second of the closed loop on each backend, measured by
+//! [`crate::bench::measure`].
 
 use crate::backend::cpu::CpuBackend;
-use crate::backend::{Backend, Precision};
+use crate::backend::Precision;
+use crate::bench::{self, BenchError, BenchRow};
 use crate::cli::args::{BackendKind, BenchArgs};
 use crate::cli::CliError;
-use crate::model::params::RunParams;
 use crate::scenario::{load_file, load_str};
-use serde::Serialize;
-use std::time::Instant;
 
-/// One measurement.
-#[derive(Debug, Clone, Serialize)]
-pub struct BenchRow {
-    /// `cpu` or `gpu`.
-    pub backend: String,
-    /// `f32` or `f64`.
-    pub precision: String,
-    /// Plants integrated together.
-    pub plants: usize,
-    /// Steps per plant.
-    pub steps: usize,
-    /// CPU threads (or 0 for the GPU).
-    pub threads: usize,
-    /// plants × steps / wall time.
-    pub plant_steps_per_s: f64,
-    /// Device, in words.
-    pub device: String,
-}
-
-/// Times `backend` on `plants` copies of `p` (best of `repeats`).
-pub fn measure(
-    backend: &dyn Backend,
-    p: &RunParams,
-    plants: usize,
-    threads: usize,
-    repeats: usize,
-) -> Result<BenchRow, CliError> {
-    let chunk = vec![p.clone(); plants];
-    let mut best = f64::INFINITY;
-    for _ in 0..repeats.max(1) {
-        let t = Instant::now();
-        let m = backend.run_chunk(&chunk)?;
-        best = best.min(t.elapsed().as_secs_f64());
-        if m.iter().any(|m| m.diverged) {
-            return Err(CliError::Failed(
-                "bench plant diverged; choose stable gains".into(),
-            ));
+impl From<BenchError> for CliError {
+    fn from(e: BenchError) -> Self {
+        match e {
+            BenchError::Backend(b) => CliError::Backend(b),
+            BenchError::Diverged => CliError::Failed(e.to_string()),
         }
     }
-    Ok(BenchRow {
-        backend: backend.name().into(),
-        precision: backend.precision().name().into(),
-        plants,
-        steps: p.simulation.n_steps(),
-        threads,
-        plant_steps_per_s: (plants * p.simulation.n_steps()) as f64 / best,
-        device: backend.device(),
-    })
 }
 
 /// Runs the command.
@@ -68,14 +26,7 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
         Some(path) => load_file(path, &[])?,
         None => load_str(crate::scenario::PAPER_TOML, "built-in paper scenario", &[])?,
     };
-    // The horizon is the number of steps asked for.
-    let with_steps = |steps: usize| {
-        let mut p = scn.run.clone();
-        p.simulation.t_end = steps as f64 * p.simulation.dt;
-        p.simulation.t_settle = 0.0;
-        p
-    };
-    let p = with_steps(a.steps.unwrap_or(5000));
+    let p = bench::with_steps(&scn.run, a.steps.unwrap_or(bench::DEFAULT_STEPS));
     let mut rows = Vec::new();
     if matches!(a.backend, BackendKind::Cpu | BackendKind::Auto) {
         let cores = std::thread::available_parallelism()
@@ -83,7 +34,7 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
             .unwrap_or(1);
         for precision in [Precision::F64, Precision::F32] {
             let single = CpuBackend::new(precision, 1)?;
-            rows.push(measure(&single, &p, 1, 1, 3)?);
+            rows.push(bench::measure(&single, &p, 1, 1, 3)?);
             let all = CpuBackend::new(precision, cores)?;
             let counts = if a.plants.is_empty() {
                 vec![8 * cores]
@@ -91,7 +42,7 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
                 a.plants.clone()
             };
             for n in counts {
-                rows.push(measure(&all, &p, n, cores, 2)?);
+                rows.push(bench::measure(&all, &p, n, cores, 2)?);
             }
         }
     }
@@ -104,54 +55,42 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
             Err(e) => return Err(e.into()),
         };
         if let Some(gpu) = gpu {
-            // A CPU Vulkan device runs the kernel some 10⁴ times slower than a GPU: keep its
-            // default bench short.
-            let cpu_device = gpu.context().is_cpu();
+            // A CPU Vulkan device: keep its default bench short.
             let p = match a.steps {
-                Some(s) => with_steps(s),
-                None if cpu_device => with_steps(24),
-                None => p.clone(),
+                None if gpu.context().is_cpu() => {
+                    bench::with_steps(&scn.run, bench::CPU_VULKAN_STEPS)
+                }
+                _ => p.clone(),
             };
             let counts = if a.plants.is_empty() {
-                vec![1_000, 10_000, 100_000]
+                bench::GPU_PLANTS.to_vec()
             } else {
                 a.plants.clone()
             };
             for n in counts {
-                let r = crate::backend::gpu::bench(&gpu, &p, n)?;
-                if r.diverged > 0 {
-                    return Err(CliError::Failed(
-                        "bench plant diverged; choose stable gains".into(),
-                    ));
-                }
-                rows.push(BenchRow {
-                    backend: "gpu".into(),
-                    precision: "f32".into(),
-                    plants: n,
-                    steps: r.steps_per_plant,
-                    threads: 0,
-                    plant_steps_per_s: r.plant_steps_per_s,
-                    device: r.device,
-                });
+                rows.push(bench::measure(&gpu, &p, n, 0, 1)?);
             }
         }
     }
-    if a.json {
+    print_rows(&rows, a.json)
+}
+
+fn print_rows(rows: &[BenchRow], json: bool) -> Result<(), CliError> {
+    if json {
+        let text = serde_json::to_string_pretty(rows)
+            .map_err(|e| CliError::Failed(format!("bench rows as JSON: {e}")))?;
+        println!("{text}");
+        return Ok(());
+    }
+    println!(
+        "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18}  device",
+        "back", "prec", "plants", "steps", "threads", "plant-steps/s"
+    );
+    for r in rows {
         println!(
-            "{}",
-            serde_json::to_string_pretty(&rows).unwrap_or_default()
+            "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18.0}  {}",
+            r.backend, r.precision, r.plants, r.steps, r.threads, r.plant_steps_per_s, r.device
         );
-    } else {
-        println!(
-            "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18}  device",
-            "back", "prec", "plants", "steps", "threads", "plant-steps/s"
-        );
-        for r in &rows {
-            println!(
-                "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18.0}  {}",
-                r.backend, r.precision, r.plants, r.steps, r.threads, r.plant_steps_per_s, r.device
-            );
-        }
     }
     Ok(())
 }

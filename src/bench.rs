@@ -1,0 +1,109 @@
+//! Throughput of the closed loop on a backend, in plant-steps per second: the one
+//! measurement behind `edfj-mc bench`, `cargo bench` and the GPU throughput test.
+//!
+//! [`measure`] integrates copies of one plant: first one plant for one step (the warm-up:
+//! kernel compilation, caches, thread start-up; timed separately), then all the copies in
+//! chunks of the backend's preferred size, so host memory stays bounded for any plant count.
+//! The wall time covers everything a campaign chunk costs (packing, upload, readback); the
+//! best of the repeats is kept.
+
+use crate::backend::{Backend, BackendError};
+use crate::model::params::RunParams;
+use serde::Serialize;
+use std::time::Instant;
+
+/// Steps per plant when none are asked for.
+pub const DEFAULT_STEPS: usize = 5000;
+/// Steps per plant on a CPU Vulkan device (such as lavapipe), which runs the kernel some
+/// 10⁴ times slower than a GPU.
+pub const CPU_VULKAN_STEPS: usize = 24;
+/// Plant counts measured on the GPU when none are asked for.
+pub const GPU_PLANTS: [usize; 3] = [1_000, 10_000, 100_000];
+
+/// One measurement: a row of `edfj-mc bench` (and of its `--json` array).
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    /// `cpu` or `gpu`.
+    pub backend: String,
+    /// `f32` or `f64`.
+    pub precision: String,
+    /// Plants integrated.
+    pub plants: usize,
+    /// Steps per plant.
+    pub steps: usize,
+    /// CPU threads (or 0 for the GPU).
+    pub threads: usize,
+    /// plants × steps / wall time.
+    pub plant_steps_per_s: f64,
+    /// Device, in words.
+    pub device: String,
+    /// Wall time of the best repeat (s); not in the JSON rows.
+    #[serde(skip)]
+    pub wall_s: f64,
+    /// Wall time of the warm-up (s); not in the JSON rows.
+    #[serde(skip)]
+    pub warmup_s: f64,
+}
+
+/// A measurement that could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// The backend failed.
+    #[error(transparent)]
+    Backend(#[from] BackendError),
+    /// A plant diverged, so its steps would not all be integrated.
+    #[error("bench plant diverged; choose stable gains")]
+    Diverged,
+}
+
+/// `p` with a horizon of `steps` steps and no settling window.
+pub fn with_steps(p: &RunParams, steps: usize) -> RunParams {
+    let mut p = p.clone();
+    p.simulation.t_end = steps as f64 * p.simulation.dt;
+    p.simulation.t_settle = 0.0;
+    p
+}
+
+/// Times `backend` on `plants` copies of `p` (see the module docs), best of `repeats`;
+/// `threads` is reported as is (0 for a GPU).
+pub fn measure(
+    backend: &dyn Backend,
+    p: &RunParams,
+    plants: usize,
+    threads: usize,
+    repeats: usize,
+) -> Result<BenchRow, BenchError> {
+    let mut warm = p.clone();
+    warm.simulation.t_end = warm.simulation.dt;
+    let t0 = Instant::now();
+    backend.run_chunk(std::slice::from_ref(&warm))?;
+    let warmup_s = t0.elapsed().as_secs_f64();
+
+    let cap = backend.preferred_chunk().min(plants).max(1);
+    let chunk = vec![p.clone(); cap];
+    let mut best = f64::INFINITY;
+    for _ in 0..repeats.max(1) {
+        let t = Instant::now();
+        let mut left = plants;
+        while left > 0 {
+            let k = left.min(cap);
+            if backend.run_chunk(&chunk[..k])?.iter().any(|m| m.diverged) {
+                return Err(BenchError::Diverged);
+            }
+            left -= k;
+        }
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    let steps = p.simulation.n_steps();
+    Ok(BenchRow {
+        backend: backend.name().into(),
+        precision: backend.precision().name().into(),
+        plants,
+        steps,
+        threads,
+        plant_steps_per_s: (plants * steps) as f64 / best,
+        device: backend.device(),
+        wall_s: best,
+        warmup_s,
+    })
+}
