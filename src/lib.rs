@@ -4,6 +4,7 @@
 //! self-recurrent wavelet neural networks (DSC/SRWNN) of electrically driven
 //! flexible-joint robots.
 //!
+//! - [`metric`]: the metrics' names, units and per-joint columns (the one definition).
 //! - [`model`]: the arm, the actual plant, reference and disturbance signals.
 //! - [`control`]: SRWNNs and the DSC controller with its adaptation laws.
 //! - [`sim`]: the state layout, RK4 with held memories, one run and its metrics.
@@ -18,6 +19,7 @@ pub mod bench;
 pub mod campaign;
 pub mod cli;
 pub mod control;
+pub mod metric;
 pub mod model;
 pub mod real;
 pub mod report;

@@ -7,7 +7,7 @@
 //! difference never agrees. A diverged run's metrics describe a trajectory cut short and are
 //! not compared.
 
-use crate::campaign::table::{metric_columns, metric_values};
+use crate::metric::{column_names, column_values, MetricColumn};
 use crate::sim::metrics::RunMetrics;
 
 /// GPU f32 against CPU f32: the same arithmetic up to the order of operations and the
@@ -45,7 +45,7 @@ impl PlantDiff {
         match (got.diverged, want.diverged) {
             (true, true) => PlantDiff::BothDiverged,
             (false, false) => {
-                let (g, w) = (metric_values(got), metric_values(want));
+                let (g, w) = (column_values(got), column_values(want));
                 PlantDiff::Columns(g.iter().zip(&w).map(|(g, w)| rel_diff(*g, *w)).collect())
             }
             _ => PlantDiff::DivergenceDiffers,
@@ -164,7 +164,7 @@ pub fn failures(
             ));
         }
     }
-    for (c, name) in metric_columns().iter().enumerate() {
+    for (c, name) in column_names().iter().enumerate() {
         let mut bad: Vec<(f64, usize)> = diffs
             .iter()
             .enumerate()
@@ -177,8 +177,8 @@ pub fn failures(
         for &(r, i) in bad.iter().take(5) {
             out.push(format!(
                 "{label}: {name} of plant {i}: {:.9e} vs reference {:.9e}, relative {r:.2e} > {tolerance:.0e}",
-                metric_values(&got[i])[c],
-                metric_values(&want[i])[c],
+                column_values(&got[i])[c],
+                column_values(&want[i])[c],
             ));
         }
     }
@@ -189,7 +189,7 @@ pub fn failures(
 /// diverged, with the plant (`None` for a column with no such plant). A NaN difference counts
 /// as the largest.
 pub fn worst_per_column(got: &[RunMetrics], want: &[RunMetrics]) -> Vec<Option<(f64, usize)>> {
-    let mut worst: Vec<Option<(f64, usize)>> = vec![None; metric_columns().len()];
+    let mut worst: Vec<Option<(f64, usize)>> = vec![None; MetricColumn::COUNT];
     for (i, (g, w)) in got.iter().zip(want).enumerate() {
         if let PlantDiff::Columns(d) = PlantDiff::of(g, w) {
             for (slot, x) in worst.iter_mut().zip(d) {

@@ -9,7 +9,7 @@ mod common;
 use common::{gpu_required, scenario, skip_without_gpu};
 use edfj_mc::backend::gpu::{GpuBackend, GpuConfig};
 use edfj_mc::backend::{Backend, BackendError};
-use edfj_mc::campaign::table::metric_columns;
+use edfj_mc::metric::column_names;
 use edfj_mc::model::params::RunParams;
 use edfj_mc::sim::metrics::RunMetrics;
 use edfj_mc::sim::run::{simulate, RunOutput};
@@ -49,7 +49,7 @@ fn gpu() -> Option<&'static GpuBackend> {
 /// failures (as text) and prints the worst difference of each metric column.
 fn compare(label: &str, gpu: &[RunMetrics], cpu: &[RunMetrics], tol: f64) -> Vec<String> {
     assert_eq!(gpu.len(), cpu.len());
-    for (name, worst) in metric_columns().iter().zip(worst_per_column(gpu, cpu)) {
+    for (name, worst) in column_names().iter().zip(worst_per_column(gpu, cpu)) {
         if let Some((r, plant)) = worst {
             eprintln!(
                 "{label}: {name}: worst relative difference {r:.2e} (plant {plant}; tolerance {tol:.0e})"

@@ -9,9 +9,10 @@
 //! `plants.csv`, an unsharded run and a merge of shards produce the same bytes.
 
 use super::engine::{io, CampaignError};
-use super::spec::{Metric, Spec};
-use super::table::{self, metric_columns, metric_unit, Row, METRICS};
+use super::spec::Spec;
+use super::table::{self, Row};
 use super::CampaignPlan;
+use crate::metric::{Metric, MetricColumn};
 use crate::report::histplot::{self, HistogramPlot, ScatterPlot};
 use crate::report::html::{
     self, Figure, PassRate, ReportData, SpecLimit, SummaryRow, WorstPlant, WorstPlants,
@@ -145,17 +146,6 @@ pub struct WorstEntry {
     pub metrics: Vec<(String, Option<f64>)>,
 }
 
-/// The smallest threshold of the spec on metric column `c` (0..15), if any.
-pub fn column_limit(spec: &Spec, c: usize) -> Option<f64> {
-    let metric = Metric::ALL[c / 3];
-    let joint = c % 3 + 1;
-    spec.thresholds()
-        .iter()
-        .filter(|t| t.metric == metric && t.joint.is_none_or(|j| j == joint))
-        .map(|t| t.limit)
-        .reduce(f64::min)
-}
-
 /// The unit of a sampled parameter column, from its key path.
 pub fn param_unit(column: &str) -> &'static str {
     let path = column
@@ -213,20 +203,20 @@ impl Worst {
     }
 }
 
+/// What ranks the worst plants without a spec.
+const UNSPECIFIED_RANKING: Metric = Metric::EUlt;
+
 fn score(row: &Row, spec: &Spec) -> f64 {
     if spec.is_empty() {
-        return row.metrics[3..6]
-            .iter()
-            .copied()
+        return UNSPECIFIED_RANKING
+            .columns()
+            .map(|c| row.metrics[c.index()])
             .fold(f64::NEG_INFINITY, f64::max);
     }
     let mut s = f64::NEG_INFINITY;
     for t in spec.thresholds() {
-        let base = 3 * Metric::ALL.iter().position(|m| *m == t.metric).unwrap_or(0);
-        for j in 0..3 {
-            if t.joint.is_none_or(|tj| tj == j + 1) {
-                s = s.max(row.metrics[base + j] / t.limit);
-            }
+        for c in t.columns() {
+            s = s.max(row.metrics[c.index()] / t.limit);
         }
     }
     s
@@ -234,7 +224,10 @@ fn score(row: &Row, spec: &Spec) -> f64 {
 
 fn ranked_by(spec: &Spec) -> String {
     if spec.is_empty() {
-        "diverged first (earliest first), then the largest e_ult over the joints".into()
+        format!(
+            "diverged first (earliest first), then the largest {} over the joints",
+            UNSPECIFIED_RANKING.name()
+        )
     } else {
         "diverged first (earliest first), then the largest metric/limit ratio over the [spec] thresholds".into()
     }
@@ -300,7 +293,7 @@ pub fn aggregate(
     let plants_path = stage.path("plants.csv");
     let mut out = BufWriter::new(std::fs::File::create(&plants_path).map_err(io(&plants_path))?);
     writeln!(out, "{header}").map_err(io(&plants_path))?;
-    let mut cols = Columns::new(stage.path(".columns"), np + 15)?;
+    let mut cols = Columns::new(stage.path(".columns"), np + MetricColumn::COUNT)?;
     let mut expected = range.start;
     let mut diverged = 0usize;
     let mut passes = 0usize;
@@ -379,11 +372,13 @@ pub fn aggregate(
     let n = range.len();
 
     // Per-metric statistics and histograms.
-    let mcols = metric_columns();
+    let mcols: Vec<String> = crate::metric::column_names();
     let mut entries = Vec::new();
     let mut summary_rows = Vec::new();
     let mut hist_figs = Vec::new();
-    for (c, name) in mcols.iter().enumerate() {
+    for col in MetricColumn::all() {
+        let c = col.index();
+        let name = &mcols[c];
         let v = cols.load(np + c)?;
         let s = stats::summarize(&v);
         let h = Histogram::auto(&v);
@@ -391,15 +386,14 @@ pub fn aggregate(
         let csv_path = stage.path(&format!("{base}.csv"));
         h.write_csv_file(&csv_path).map_err(io(&csv_path))?;
         let png = stage.path(&format!("{base}.png"));
-        let metric = METRICS[c / 3];
-        let title = format!("{metric}, joint {}", c % 3 + 1);
-        let limit = column_limit(spec, c);
+        let title = col.title();
+        let limit = spec.limit_of(col);
         histplot::write_histogram_png(
             &h,
             &HistogramPlot {
                 title: &title,
-                quantity: metric_quantity(metric),
-                unit: metric_unit(c),
+                quantity: &col.metric.quantity(),
+                unit: col.unit(),
                 threshold: limit,
                 p95: s.p95,
                 excluded: (n - s.count) as u64,
@@ -408,19 +402,19 @@ pub fn aggregate(
         )
         .map_err(|e| CampaignError::Io(png.clone(), std::io::Error::other(e.to_string())))?;
         hist_figs.push(
-            Figure::from_png_file(&title, &histogram_caption(&s, n, metric_unit(c)), &png)
+            Figure::from_png_file(&title, &histogram_caption(&s, n, col.unit()), &png)
                 .map_err(io(&png))?,
         );
         summary_rows.push(SummaryRow {
-            metric: metric.to_string(),
-            joint: Some((c % 3 + 1) as u8),
-            unit: metric_unit(c).to_string(),
+            metric: col.metric.name().to_string(),
+            joint: Some(col.joint as u8),
+            unit: col.unit().to_string(),
             limit,
             stats: s.clone(),
         });
         entries.push(MetricEntry {
             name: name.clone(),
-            unit: metric_unit(c).to_string(),
+            unit: col.unit().to_string(),
             stats: s,
         });
     }
@@ -430,7 +424,8 @@ pub fn aggregate(
     let mut scatter_figs = Vec::new();
     let scatter_dir = stage.path(".scatter");
     std::fs::create_dir_all(&scatter_dir).map_err(io(&scatter_dir))?;
-    for (c, name) in mcols.iter().enumerate() {
+    for (col, name) in MetricColumn::all().zip(&mcols) {
+        let c = col.index();
         let m = cols.load(np + c)?;
         let mut group: Vec<Sensitivity> = Vec::new();
         for (p, pname) in params.iter().enumerate() {
@@ -456,11 +451,11 @@ pub fn aggregate(
                 &ms,
                 &ScatterPlot {
                     metric: name,
-                    metric_unit: metric_unit(c),
+                    metric_unit: col.unit(),
                     parameter: &top.parameter,
                     parameter_unit: param_unit(&top.parameter),
                     rho: Some(top.rho),
-                    threshold: column_limit(spec, c),
+                    threshold: spec.limit_of(col),
                 },
                 &png,
             )
@@ -600,16 +595,6 @@ fn report_notes(info: &RunInfo, range: &Range<usize>) -> Vec<String> {
     }
     notes.push("Error statistics exclude diverged plants; a diverged plant fails the spec.".into());
     notes
-}
-
-fn metric_quantity(metric: &str) -> &'static str {
-    match metric {
-        "e_max" => "peak tracking error e_max",
-        "e_ult" => "ultimate tracking error e_ult",
-        "e_rms" => "RMS tracking error e_rms",
-        "u_max" => "peak control voltage u_max",
-        _ => "peak current i_max",
-    }
 }
 
 fn histogram_caption(s: &MetricSummary, n: usize, unit: &str) -> String {

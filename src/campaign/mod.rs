@@ -26,7 +26,7 @@ pub mod uncertainty;
 
 pub use distributions::Distribution;
 pub use sampling::{Method, Sampler};
-pub use spec::{Metric, Spec, Threshold};
+pub use spec::{Spec, Threshold};
 pub use uncertainty::Param;
 
 use crate::model::params::RunParams;

@@ -6,78 +6,18 @@
 //! passes when it did not diverge and every bounded value is ≤ its threshold (a NaN
 //! value fails).
 
+use crate::metric::{Metric, MetricColumn, JOINTS};
 use crate::scenario::load::as_number;
 use crate::scenario::ScenarioError;
 use crate::sim::metrics::RunMetrics;
 use std::fmt;
-
-/// A metric a threshold can bound.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Metric {
-    /// max |e_i| over [0, T] (rad).
-    EMax,
-    /// max |e_i| over [t_settle, T] (rad).
-    EUlt,
-    /// RMS of e_i over [t_settle, T] (rad).
-    ERms,
-    /// max |u_i| (V).
-    UMax,
-    /// max |i_i| (A).
-    IMax,
-}
-
-impl Metric {
-    /// Every metric, in report order.
-    pub const ALL: [Metric; 5] = [
-        Metric::EMax,
-        Metric::EUlt,
-        Metric::ERms,
-        Metric::UMax,
-        Metric::IMax,
-    ];
-
-    /// The name used in `[spec]`, metrics.json and plants.csv.
-    pub fn name(self) -> &'static str {
-        match self {
-            Metric::EMax => "e_max",
-            Metric::EUlt => "e_ult",
-            Metric::ERms => "e_rms",
-            Metric::UMax => "u_max",
-            Metric::IMax => "i_max",
-        }
-    }
-
-    /// The unit of its values.
-    pub fn unit(self) -> &'static str {
-        match self {
-            Metric::EMax | Metric::EUlt | Metric::ERms => "rad",
-            Metric::UMax => "V",
-            Metric::IMax => "A",
-        }
-    }
-
-    /// Its per-joint values in `m`.
-    pub fn values(self, m: &RunMetrics) -> [f64; 3] {
-        match self {
-            Metric::EMax => m.e_max,
-            Metric::EUlt => m.e_ult,
-            Metric::ERms => m.e_rms,
-            Metric::UMax => m.u_max,
-            Metric::IMax => m.i_max,
-        }
-    }
-
-    fn parse(name: &str) -> Option<Metric> {
-        Metric::ALL.into_iter().find(|m| m.name() == name)
-    }
-}
 
 /// One threshold: `metric` (on `joint`, 1-based, or on every joint) ≤ `limit`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Threshold {
     /// The bounded metric.
     pub metric: Metric,
-    /// Joint 1..=3, or `None` for every joint.
+    /// Joint 1..=[`JOINTS`], or `None` for every joint.
     pub joint: Option<usize>,
     /// Upper bound, in the metric's unit.
     pub limit: f64,
@@ -92,13 +32,19 @@ impl Threshold {
         }
     }
 
+    /// It bounds metric column `c`.
+    pub fn applies_to(&self, c: MetricColumn) -> bool {
+        c.metric == self.metric && self.joint.is_none_or(|j| j == c.joint)
+    }
+
+    /// The metric columns it bounds, joint 1 first.
+    pub fn columns(&self) -> impl Iterator<Item = MetricColumn> + '_ {
+        self.metric.columns().filter(|c| self.applies_to(*c))
+    }
+
     /// Whether `m` satisfies it (NaN fails).
     pub fn holds(&self, m: &RunMetrics) -> bool {
-        let v = self.metric.values(m);
-        match self.joint {
-            None => v.iter().all(|x| *x <= self.limit),
-            Some(j) => v[j - 1] <= self.limit,
-        }
+        self.columns().all(|c| c.value(m) <= self.limit)
     }
 }
 
@@ -120,26 +66,28 @@ impl Spec {
         let mut thresholds = Vec::new();
         for (k, v) in table.into_iter().flatten() {
             let key = format!("spec.{k}");
-            let (name, joint) = match k.rsplit_once('_') {
-                Some((base, j)) if Metric::parse(base).is_some() && !j.is_empty() => {
-                    match j.parse::<usize>() {
-                        Ok(j @ 1..=3) => (base, Some(j)),
-                        _ => {
-                            return Err(ScenarioError::new(
-                                key,
-                                format!("unknown joint `{j}` (joints are 1, 2 and 3)"),
-                            ))
-                        }
+            let (metric, joint) = match Metric::split_suffixed(k) {
+                Some((metric, j)) if !j.is_empty() => match j.parse::<usize>() {
+                    Ok(j) if (1..=JOINTS).contains(&j) => (Some(metric), Some(j)),
+                    _ => {
+                        return Err(ScenarioError::new(
+                            key,
+                            format!("unknown joint `{j}` (joints are 1, 2 and 3)"),
+                        ))
                     }
-                }
-                _ => (k.as_str(), None),
+                },
+                _ => (Metric::parse(k), None),
             };
-            let metric = Metric::parse(name).ok_or_else(|| {
+            let metric = metric.ok_or_else(|| {
                 ScenarioError::new(
                     &key,
                     format!(
-                        "unknown metric (expected one of {}, optionally with a joint suffix such as e_ult_2)",
-                        Metric::ALL.map(Metric::name).join(", ")
+                        "unknown metric (expected one of {}, optionally with a joint suffix such as {})",
+                        Metric::ALL.map(Metric::name).join(", "),
+                        MetricColumn {
+                            metric: Metric::EUlt,
+                            joint: 2
+                        }
                     ),
                 )
             })?;
@@ -176,6 +124,15 @@ impl Spec {
     /// whatever this says).
     pub fn violations<'a>(&'a self, m: &RunMetrics) -> Vec<&'a Threshold> {
         self.thresholds.iter().filter(|t| !t.holds(m)).collect()
+    }
+
+    /// The bound on metric column `c`: the smallest threshold that applies to it, if any.
+    pub fn limit_of(&self, c: MetricColumn) -> Option<f64> {
+        self.thresholds
+            .iter()
+            .filter(|t| t.applies_to(c))
+            .map(|t| t.limit)
+            .reduce(f64::min)
     }
 
     /// The plant did not diverge and every threshold holds.
@@ -227,6 +184,10 @@ mod tests {
         assert!(!s.passes(&d), "a diverged plant fails");
         assert_eq!(s.violations(&metrics([0.04, 0.031, 0.01])).len(), 1);
         assert_eq!(s.thresholds()[2].to_string(), "u_max ≤ 200 V");
+        let col = |name: &str| MetricColumn::parse(name).unwrap();
+        assert_eq!(s.limit_of(col("e_ult_2")), Some(0.03), "the smaller bound");
+        assert_eq!(s.limit_of(col("e_ult_1")), Some(0.05));
+        assert_eq!(s.limit_of(col("e_max_1")), None);
     }
 
     #[test]

@@ -1,51 +1,26 @@
-//! The rows of `plants.csv`: one per plant, `plant`, every sampled parameter, the 15 metric
-//! columns `e_max_1` … `i_max_3`, `diverged`, `t_diverged` and `pass`.
+//! The rows of `plants.csv`: one per plant, `plant`, every sampled parameter, the metric
+//! columns ([`MetricColumn::all`]: `e_max_1` … `i_max_3`), `diverged`, `t_diverged` and
+//! `pass`.
 //!
 //! Numbers are written in Rust's shortest round-trip form, so parsing a row gives back the
 //! exact `f64` values; the metrics of a diverged plant are left blank (they describe a
 //! trajectory cut short and must not enter error statistics), and `pass` is blank when the
 //! scenario has no `[spec]`.
 
+use crate::metric::{column_names, column_values, ColumnValues, MetricColumn};
 use crate::sim::metrics::RunMetrics;
 use std::fmt::Write as _;
 
-/// Metric names in column order.
-pub const METRICS: [&str; 5] = ["e_max", "e_ult", "e_rms", "u_max", "i_max"];
-/// Units of [`METRICS`].
-pub const METRIC_UNITS: [&str; 5] = ["rad", "rad", "rad", "V", "A"];
-
-/// The 15 metric column names.
-pub fn metric_columns() -> Vec<String> {
-    METRICS
-        .iter()
-        .flat_map(|m| (1..=3).map(move |j| format!("{m}_{j}")))
-        .collect()
-}
-
-/// The unit of metric column `c` (0..15).
-pub fn metric_unit(c: usize) -> &'static str {
-    METRIC_UNITS[c / 3]
-}
+/// The columns after the metric columns.
+const TRAILING: [&str; 3] = ["diverged", "t_diverged", "pass"];
 
 /// The header of `plants.csv` for these sampled columns.
 pub fn header(param_columns: &[String]) -> String {
     let mut cols = vec!["plant".to_string()];
     cols.extend(param_columns.iter().cloned());
-    cols.extend(metric_columns());
-    cols.extend(["diverged", "t_diverged", "pass"].map(String::from));
+    cols.extend(column_names());
+    cols.extend(TRAILING.map(String::from));
     cols.join(",")
-}
-
-/// The 15 metric values of a run, in column order.
-pub fn metric_values(m: &RunMetrics) -> [f64; 15] {
-    let mut v = [0.0; 15];
-    for (k, arr) in [&m.e_max, &m.e_ult, &m.e_rms, &m.u_max, &m.i_max]
-        .iter()
-        .enumerate()
-    {
-        v[3 * k..3 * k + 3].copy_from_slice(&arr[..]);
-    }
-    v
 }
 
 /// One CSV line (with its newline).
@@ -55,7 +30,7 @@ pub fn row(plant: usize, params: &[f64], m: &RunMetrics, pass: Option<bool>) -> 
     for v in params {
         let _ = write!(s, ",{v:?}");
     }
-    for v in metric_values(m) {
+    for v in column_values(m) {
         if m.diverged {
             s.push(',');
         } else {
@@ -86,8 +61,8 @@ pub struct Row {
     pub plant: usize,
     /// Sampled parameters.
     pub params: Vec<f64>,
-    /// The 15 metrics (NaN where blank).
-    pub metrics: [f64; 15],
+    /// The metric columns, in column order (NaN where blank).
+    pub metrics: ColumnValues,
     /// Diverged.
     pub diverged: bool,
     /// Time of divergence (s).
@@ -109,7 +84,7 @@ fn num(field: &str, what: &str) -> Result<f64, String> {
 /// Parses one line written by [`row`] for a table of `n_params` sampled columns.
 pub fn parse_row(line: &str, n_params: usize) -> Result<Row, String> {
     let f: Vec<&str> = line.trim_end_matches(['\n', '\r']).split(',').collect();
-    let expected = 1 + n_params + 15 + 3;
+    let expected = 1 + n_params + MetricColumn::COUNT + TRAILING.len();
     if f.len() != expected {
         return Err(format!("expected {expected} fields, found {}", f.len()));
     }
@@ -120,8 +95,9 @@ pub fn parse_row(line: &str, n_params: usize) -> Result<Row, String> {
         .iter()
         .map(|v| num(v, "parameter"))
         .collect::<Result<Vec<_>, _>>()?;
-    let mut metrics = [f64::NAN; 15];
-    for (k, v) in f[1 + n_params..1 + n_params + 15].iter().enumerate() {
+    let (metric_fields, trailing) = f[1 + n_params..].split_at(MetricColumn::COUNT);
+    let mut metrics = [f64::NAN; MetricColumn::COUNT];
+    for (k, v) in metric_fields.iter().enumerate() {
         metrics[k] = num(v, "metric")?;
     }
     let b = |s: &str, what: &str| -> Result<Option<bool>, String> {
@@ -132,16 +108,18 @@ pub fn parse_row(line: &str, n_params: usize) -> Result<Row, String> {
             _ => Err(format!("{what}: `{s}` is not true/false")),
         }
     };
-    let o = 1 + n_params + 15;
-    let diverged = b(f[o], "diverged")?.ok_or("diverged is blank")?;
-    let t = num(f[o + 1], "t_diverged")?;
+    let [diverged, t_diverged, pass] = trailing else {
+        unreachable!("the field count was checked")
+    };
+    let diverged = b(diverged, "diverged")?.ok_or("diverged is blank")?;
+    let t = num(t_diverged, "t_diverged")?;
     Ok(Row {
         plant,
         params,
         metrics,
         diverged,
         t_diverged: if t.is_nan() { None } else { Some(t) },
-        pass: b(f[o + 2], "pass")?,
+        pass: b(pass, "pass")?,
     })
 }
 
@@ -166,7 +144,7 @@ mod tests {
         let r = parse_row(&line, 2).unwrap();
         assert_eq!(r.plant, 42);
         assert_eq!(r.params, vec![1.0 / 3.0, 2.0]);
-        assert_eq!(r.metrics, metric_values(&m));
+        assert_eq!(r.metrics, column_values(&m));
         assert_eq!(r.pass, Some(true));
         let d = RunMetrics {
             diverged: true,
@@ -177,6 +155,9 @@ mod tests {
         assert!(r.diverged && r.metrics.iter().all(|v| v.is_nan()));
         assert_eq!(r.t_diverged, Some(0.0042));
         assert_eq!(r.pass, None);
-        assert_eq!(header(&["a_1".into()]).split(',').count(), 1 + 1 + 15 + 3);
+        assert_eq!(
+            header(&["a_1".into()]).split(',').count(),
+            1 + 1 + MetricColumn::COUNT + 3
+        );
     }
 }

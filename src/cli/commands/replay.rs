@@ -6,6 +6,7 @@ use crate::campaign::engine::Campaign;
 use crate::campaign::table;
 use crate::cli::args::{BackendArgs, BackendKind, ReplayArgs};
 use crate::cli::{io_err, CliError};
+use crate::metric::column_values;
 use crate::report::output::{check_writable, Staged};
 use crate::report::{figures, trajectory};
 use std::io::BufRead;
@@ -112,12 +113,13 @@ pub fn run(a: ReplayArgs) -> Result<(), CliError> {
     )
     .map_err(io_err(&dir))?;
 
-    let now = table::metric_values(&out.metrics);
+    let now = column_values(&out.metrics);
     let worst = if out.metrics.diverged {
         0.0
     } else {
-        (0..15)
-            .map(|c| ((now[c] - stored.metrics[c]) / stored.metrics[c]).abs())
+        now.iter()
+            .zip(&stored.metrics)
+            .map(|(now, was)| ((now - was) / was).abs())
             .fold(0.0f64, f64::max)
     };
     let same = out.metrics.diverged == stored.diverged && (out.metrics.diverged || worst == 0.0);

@@ -3,6 +3,7 @@
 use super::{scenario_hash, select_backend};
 use crate::cli::args::SimulateArgs;
 use crate::cli::{io_err, CliError};
+use crate::metric::Metric;
 use crate::report::output::{check_writable, Staged};
 use crate::report::{figures, trajectory};
 use crate::scenario::load_file;
@@ -87,11 +88,11 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
     if let Some(t) = m.t_diverged {
         println!("DIVERGED at t = {t} s");
     }
-    let fmt = |v: &[f64; 3]| format!("[{:.6e}, {:.6e}, {:.6e}]", v[0], v[1], v[2]);
-    println!("  e_ult (rad) {}", fmt(&m.e_ult));
-    println!("  e_rms (rad) {}", fmt(&m.e_rms));
-    println!("  u_max (V)   {}", fmt(&m.u_max));
-    println!("  i_max (A)   {}", fmt(&m.i_max));
+    for metric in [Metric::EUlt, Metric::ERms, Metric::UMax, Metric::IMax] {
+        let label = format!("{} ({})", metric.name(), metric.unit());
+        let v = metric.values(m).map(|x| format!("{x:.6e}"));
+        println!("  {label:<11} [{}]", v.join(", "));
+    }
     println!("wrote {}", dir.display());
     Ok(())
 }

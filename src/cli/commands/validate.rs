@@ -5,10 +5,10 @@
 use crate::backend::cpu::CpuBackend;
 use crate::backend::gpu::GpuBackend;
 use crate::backend::{Backend, Precision};
-use crate::campaign::table::{metric_columns, metric_values};
 use crate::campaign::CampaignPlan;
 use crate::cli::args::ValidateArgs;
 use crate::cli::CliError;
+use crate::metric::{column_names, column_values};
 use crate::model::params::RunParams;
 use crate::scenario::load_file;
 use crate::sim::metrics::RunMetrics;
@@ -82,7 +82,7 @@ fn plants(a: &ValidateArgs) -> Result<Vec<RunParams>, CliError> {
 /// Prints the `show` worst plants of `checks` (sorted worst first) with the values of their
 /// worst column on the GPU, CPU f32 and CPU f64.
 fn print_worst(checks: &[PlantCheck], show: usize, [g, c32, c64]: [&[RunMetrics]; 3]) {
-    let names = metric_columns();
+    let names = column_names();
     println!(
         "{:>6}  {:>10} {:>10}  {:<9}  {:>16} {:>16} {:>16}",
         "plant", "vs f32", "vs f64", "metric", "gpu", "cpu f32", "cpu f64"
@@ -91,7 +91,7 @@ fn print_worst(checks: &[PlantCheck], show: usize, [g, c32, c64]: [&[RunMetrics]
         let k = check.plant;
         match (check.vs_f32.worst(), check.vs_f64.worst()) {
             (Some((d32, c)), Some((d64, _))) => {
-                let v = |m: &RunMetrics| metric_values(m)[c];
+                let v = |m: &RunMetrics| column_values(m)[c];
                 println!(
                     "{k:>6}  {d32:>10.2e} {d64:>10.2e}  {:<9}  {:>16.9e} {:>16.9e} {:>16.9e}",
                     names[c],
