@@ -10,11 +10,13 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use edfj_mc::metric::{Metric, MetricColumn};
 use edfj_mc::report::histplot::{
     write_histogram_png, write_scatter_png, HistogramPlot, ScatterPlot,
 };
-use edfj_mc::report::html::{
-    write_report, Figure, PassRate, ReportData, SpecLimit, SummaryRow, WorstPlant, WorstPlants,
+use edfj_mc::report::html::{write_report, Figure, ReportData, RunInfo};
+use edfj_mc::report::summary::{
+    ColumnStats, Headline, PassRate, SpecThreshold, Summary, WorstPlant,
 };
 use edfj_mc::stats::{most_influential, rank_parameters, summarize, Histogram};
 use rand::{Rng, SeedableRng};
@@ -112,8 +114,8 @@ fn build_report(dir: &Path) -> (PathBuf, usize) {
     let fig_dir = dir.join("figures");
     std::fs::create_dir_all(&hist_dir).unwrap();
     std::fs::create_dir_all(&fig_dir).unwrap();
-    let spec = vec![SpecLimit {
-        metric: "e_ult".into(),
+    let spec = vec![SpecThreshold {
+        key: "e_ult".into(),
         limit: E_ULT_LIMIT,
         unit: "rad".into(),
     }];
@@ -122,7 +124,7 @@ fn build_report(dir: &Path) -> (PathBuf, usize) {
     let mut histograms = Vec::new();
     let mut metric_cols: Vec<(String, &[f64])> = Vec::new();
     for (m, (key, unit, quantity)) in c.metric_keys.iter().enumerate() {
-        let limit = spec.iter().find(|s| s.metric == *key).map(|s| s.limit);
+        let limit = spec.iter().find(|s| s.key == *key).map(|s| s.limit);
         for j in 0..3 {
             let col = &c.metrics[m][j];
             let name = format!("{key}_{}", j + 1);
@@ -154,13 +156,12 @@ fn build_report(dir: &Path) -> (PathBuf, usize) {
                 stats.p95.unwrap()
             );
             histograms.push(Figure::from_png_file(&title, &caption, &png).unwrap());
-            summary.push(SummaryRow {
-                metric: key.to_string(),
-                joint: Some(j as u8 + 1),
-                unit: unit.to_string(),
-                limit,
-                stats,
-            });
+            let column = MetricColumn {
+                metric: Metric::parse(key).unwrap(),
+                joint: j + 1,
+            };
+            assert_eq!(column.unit(), *unit);
+            summary.push(ColumnStats::new(column, limit, stats));
             metric_cols.push((name, col));
         }
     }
@@ -188,7 +189,7 @@ fn build_report(dir: &Path) -> (PathBuf, usize) {
         let y = metrics.iter().find(|(n, _)| *n == s.metric).unwrap().1;
         let key = s.metric.rsplit_once('_').unwrap().0;
         let (_, unit, _) = c.metric_keys.iter().find(|(k, _, _)| *k == key).unwrap();
-        let limit = spec.iter().find(|l| l.metric == key).map(|l| l.limit);
+        let limit = spec.iter().find(|l| l.key == key).map(|l| l.limit);
         let png = fig_dir.join(format!("scatter_{}.png", s.metric));
         write_scatter_png(
             x,
@@ -226,44 +227,62 @@ fn build_report(dir: &Path) -> (PathBuf, usize) {
             }
         })
         .collect();
-    let passes = score.iter().filter(|s| **s <= 1.0).count() as u64;
+    let passes = score.iter().filter(|s| **s <= 1.0).count();
     let mut order: Vec<usize> = (0..PLANTS).collect();
     order.sort_by(|&a, &b| score[b].total_cmp(&score[a]).then(a.cmp(&b)));
     let rows = order
         .iter()
         .take(10)
         .map(|&k| WorstPlant {
-            plant: k as u64,
+            plant: k,
             diverged: c.diverged[k],
-            parameters: c.params.iter().map(|p| p[k]).collect(),
-            metrics: metric_cols.iter().map(|(_, v)| v[k]).collect(),
+            t_diverged: None,
+            score: Some(score[k]).filter(|s| s.is_finite()),
+            parameters: c
+                .param_names
+                .iter()
+                .cloned()
+                .zip(c.params.iter().map(|p| p[k]))
+                .collect(),
+            metrics: metric_cols
+                .iter()
+                .map(|(n, v)| {
+                    (
+                        MetricColumn::parse(n).unwrap(),
+                        Some(v[k]).filter(|x| x.is_finite()),
+                    )
+                })
+                .collect(),
         })
         .collect();
 
     let n_figs = histograms.len() + scatters.len();
     let data = ReportData {
-        scenario: "synthetic <test> & co".into(),
-        scenario_hash: "sha256:0123456789abcdef".into(),
-        tool_version: env!("CARGO_PKG_VERSION").into(),
-        plants: PLANTS as u64,
-        backend: "cpu".into(),
-        device: "synthetic (no simulation)".into(),
-        seed: 20240611,
-        method: "random".into(),
-        wall_time_s: 83.4,
-        spec,
-        pass: Some(PassRate::wilson95(passes, PLANTS as u64)),
-        diverged: DIVERGED.len() as u64,
-        summary,
+        run: RunInfo {
+            scenario: "synthetic <test> & co".into(),
+            tool_version: env!("CARGO_PKG_VERSION").into(),
+            backend: "cpu".into(),
+            device: "synthetic (no simulation)".into(),
+            seed: 20240611,
+            method: "random".into(),
+            wall_time_s: 83.4,
+        },
+        summary: Summary {
+            scenario_sha256: "sha256:0123456789abcdef".into(),
+            first_plant: 0,
+            end_plant: PLANTS,
+            headline: Headline {
+                plants: PLANTS,
+                diverged: DIVERGED.len(),
+                spec: Some(PassRate::new(spec, passes, PLANTS)),
+            },
+            metrics: summary,
+            worst: rows,
+            worst_ranked_by: "largest e_ult / limit over the joints (diverged first)".into(),
+            sensitivity,
+        },
         histograms,
         scatters,
-        sensitivity,
-        worst: WorstPlants {
-            ranked_by: "largest e_ult / limit over the joints (diverged first)".into(),
-            parameter_names: c.param_names.clone(),
-            metric_names: metric_cols.iter().map(|(n, _)| n.clone()).collect(),
-            rows,
-        },
         notes: vec!["Synthetic data for the report test.".into()],
     };
     let page = dir.join("report.html");

@@ -6,18 +6,30 @@
 //! for `lhs` — and [`CampaignPlan::plant`] turns them into [`RunParams`] by writing them into
 //! a copy of the scenario's TOML tree and validating it exactly like a file.
 //!
+//! [`Campaign`] is a loaded scenario with its plan and hash, what `run`, `merge`, `replay` and
+//! `validate` start from.
+//!
 //! - [`distributions`]: inverse-CDF maps from u ∈ (0, 1) to values.
 //! - [`sampling`]: unit points (`random`, `lhs`, `sobol`).
-//! - [`uncertainty`]: the key-path registry and `[uncertainty]` entries.
+//! - [`uncertainty`]: `[uncertainty]` entries over the scenario's numeric keys.
 //! - [`spec`]: pass/fail thresholds.
 //! - [`shard`]: plant ranges of shards.
 //! - [`table`]: the rows of `plants.csv`.
-//! - [`engine`]: chunks, resume, `run` and `merge`.
-//! - [`aggregate`]: `plants.csv` → `summary.json`, `histograms/`, `report.html`.
+//! - [`error`]: [`CampaignError`] and the I/O helpers every part shares.
+//! - [`manifest`]: `manifest.json` of every command.
+//! - [`engine`]: `run`: chunks, resume, then the aggregation.
+//! - [`merge`]: `merge`: shard outputs into the whole campaign's.
+//! - [`aggregate`]: rows → `plants.csv`, `summary.json`, `histograms/`, `report.html`.
+//!
+//! Inside the module, data flows one way: `engine` and `merge` call `aggregate`, which reads
+//! `table` rows; all three report through `error`.
 
 pub mod aggregate;
 pub mod distributions;
 pub mod engine;
+pub mod error;
+pub mod manifest;
+pub mod merge;
 pub mod sampling;
 pub mod shard;
 pub mod spec;
@@ -25,14 +37,80 @@ pub mod table;
 pub mod uncertainty;
 
 pub use distributions::Distribution;
+pub use error::CampaignError;
 pub use sampling::{Method, Sampler};
 pub use spec::{Spec, Threshold};
 pub use uncertainty::Param;
 
 use crate::model::params::RunParams;
 use crate::scenario::load::{kind, run_params, Scenario};
-use crate::scenario::{overrides, ScenarioError};
+use crate::scenario::{load_file, overrides, ScenarioError};
+use std::path::{Path, PathBuf};
 use toml::Value;
+
+/// A loaded, validated campaign.
+pub struct Campaign {
+    /// The scenario (after overrides).
+    pub scenario: Scenario,
+    /// Its sampling plan.
+    pub plan: CampaignPlan,
+    /// SHA-256 of the resolved scenario.
+    pub hash: String,
+    /// The scenario file's stem, for titles.
+    pub name: String,
+    /// The scenario path as given.
+    pub path: PathBuf,
+}
+
+impl Campaign {
+    /// Loads and validates a scenario file and its campaign tables.
+    pub fn load(path: &Path, sets: &[String]) -> Result<Campaign, CampaignError> {
+        let scenario = load_file(path, sets)?;
+        Self::from_scenario(scenario, path)
+    }
+
+    /// Validates the campaign tables of a loaded scenario.
+    pub fn from_scenario(scenario: Scenario, path: &Path) -> Result<Campaign, CampaignError> {
+        let plan = CampaignPlan::from_scenario(&scenario)?;
+        Ok(Campaign {
+            hash: scenario_hash(&scenario.source)?,
+            name: file_stem(path).unwrap_or_else(|| "scenario".into()),
+            path: path.to_path_buf(),
+            scenario,
+            plan,
+        })
+    }
+
+    /// Plant k's sampled values and parameters.
+    pub fn plant(&self, k: usize) -> Result<(Vec<f64>, RunParams), CampaignError> {
+        Ok(self.plan.plant(&self.scenario, k)?)
+    }
+
+    /// The resolved scenario as TOML, as written to `scenario.toml`.
+    pub fn scenario_toml(&self) -> Result<String, CampaignError> {
+        scenario_text(&self.scenario.source)
+    }
+}
+
+/// A file's stem (`scenarios/paper-mc.toml` → `paper-mc`).
+pub fn file_stem(path: &Path) -> Option<String> {
+    path.file_stem().map(|s| s.to_string_lossy().to_string())
+}
+
+/// The resolved scenario (a TOML tree after overrides) as text.
+pub fn scenario_text(source: &toml::Table) -> Result<String, CampaignError> {
+    toml::to_string(source).map_err(error::encode_err("the resolved scenario as TOML"))
+}
+
+/// SHA-256 of the resolved scenario (after overrides), hex encoded.
+pub fn scenario_hash(source: &toml::Table) -> Result<String, CampaignError> {
+    use sha2::{Digest, Sha256};
+    let text = scenario_text(source)?;
+    Ok(Sha256::digest(text.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect())
+}
 
 /// A validated campaign: the randomised parameters, the sampler and the spec.
 #[derive(Clone, Debug)]

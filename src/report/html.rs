@@ -16,22 +16,36 @@ use std::path::Path;
 use base64::Engine as _;
 
 use super::histplot::fmt_value;
-use crate::stats::{wilson_interval, MetricSummary, Sensitivity};
+use super::summary::{PassRate, Summary};
+use crate::stats::Sensitivity;
 
 /// Sensitivities per metric shown in the main table (the rest are in a collapsed full table).
 pub const SENSITIVITY_TOP: usize = 3;
 
-/// Everything the report page shows. Plain owned data; the engine fills it.
+/// Everything the report page shows: how the campaign ran, what it found (the contents of
+/// `summary.json`) and the figures. Plain owned data; the engine fills it.
 #[derive(Clone, Debug, Default)]
 pub struct ReportData {
+    /// How the campaign ran.
+    pub run: RunInfo,
+    /// What it found: headline, statistics (with the spec bound of each column), worst
+    /// plants, sensitivities.
+    pub summary: Summary,
+    /// Histogram figures (one per metric and joint), in display order.
+    pub histograms: Vec<Figure>,
+    /// Scatter figures: each metric against its most influential parameter.
+    pub scatters: Vec<Figure>,
+    /// Free-form remarks shown under the header (e.g. "merged from 4 shards").
+    pub notes: Vec<String>,
+}
+
+/// How a campaign ran: the page header.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunInfo {
     /// Scenario name (e.g. the file stem `paper-mc`); the page title.
     pub scenario: String,
-    /// Scenario hash (as in `manifest.json`); may be empty.
-    pub scenario_hash: String,
     /// `edfj-mc` version that produced the campaign.
     pub tool_version: String,
-    /// Plants in the campaign (all shards).
-    pub plants: u64,
     /// Backend that ran the plants, e.g. `cpu` or `gpu`.
     pub backend: String,
     /// Device description, e.g. `NVIDIA H100 (Vulkan)` or `16 threads`.
@@ -42,85 +56,6 @@ pub struct ReportData {
     pub method: String,
     /// Wall time of the campaign (s; summed over shards after a merge).
     pub wall_time_s: f64,
-    /// The `[spec]` thresholds; empty when the scenario has none.
-    pub spec: Vec<SpecLimit>,
-    /// Pass rate against `spec`; `None` when there is no spec.
-    pub pass: Option<PassRate>,
-    /// Plants whose run diverged (they count as failures in `pass`).
-    pub diverged: u64,
-    /// Summary statistics, one row per metric and joint, in display order.
-    pub summary: Vec<SummaryRow>,
-    /// Histogram figures (one per metric and joint), in display order.
-    pub histograms: Vec<Figure>,
-    /// Scatter figures: each metric against its most influential parameter.
-    pub scatters: Vec<Figure>,
-    /// Sensitivities as returned by [`crate::stats::rank_parameters`]: grouped by metric,
-    /// sorted by |ρ| within a metric.
-    pub sensitivity: Vec<Sensitivity>,
-    /// The worst plants.
-    pub worst: WorstPlants,
-    /// Free-form remarks shown under the header (e.g. "merged from 4 shards").
-    pub notes: Vec<String>,
-}
-
-/// One `[spec]` threshold: a plant passes when `metric ≤ limit` on every joint.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct SpecLimit {
-    /// Metric key, e.g. `e_ult`.
-    pub metric: String,
-    /// Threshold in the metric's unit.
-    pub limit: f64,
-    /// Unit, e.g. `rad`.
-    pub unit: String,
-}
-
-/// Plants meeting the spec, out of the plants evaluated, with a Wilson interval.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct PassRate {
-    /// Plants that met every threshold (diverged plants never pass).
-    pub passes: u64,
-    /// Plants evaluated.
-    pub evaluated: u64,
-    /// Confidence level of the interval, e.g. 0.95.
-    pub confidence: f64,
-    /// Lower end of the interval (a proportion in [0, 1]).
-    pub lo: f64,
-    /// Upper end of the interval.
-    pub hi: f64,
-}
-
-impl PassRate {
-    /// `passes` of `evaluated` with its 95 % Wilson interval.
-    pub fn wilson95(passes: u64, evaluated: u64) -> PassRate {
-        let (lo, hi) = wilson_interval(passes, evaluated, 0.95);
-        PassRate {
-            passes,
-            evaluated,
-            confidence: 0.95,
-            lo,
-            hi,
-        }
-    }
-
-    /// The point estimate passes / evaluated (NaN when nothing was evaluated).
-    pub fn rate(&self) -> f64 {
-        self.passes as f64 / self.evaluated as f64
-    }
-}
-
-/// One row of the summary table.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SummaryRow {
-    /// Metric key, e.g. `e_ult`.
-    pub metric: String,
-    /// Joint 1..=3, or `None` for a metric that is not per joint.
-    pub joint: Option<u8>,
-    /// Unit, e.g. `rad`, `V`, `A`.
-    pub unit: String,
-    /// The spec threshold of this metric, if any (values above it are highlighted).
-    pub limit: Option<f64>,
-    /// The statistics ([`crate::stats::summarize`] of the column).
-    pub stats: MetricSummary,
 }
 
 /// An embedded figure.
@@ -143,32 +78,6 @@ impl Figure {
             png: std::fs::read(path)?,
         })
     }
-}
-
-/// The worst plants, with their sampled parameters and metrics.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct WorstPlants {
-    /// How the plants were ranked, e.g. `largest e_ult / limit over the joints`.
-    pub ranked_by: String,
-    /// Parameter column names (`actual.mass_1`, …), the order of [`WorstPlant::parameters`].
-    pub parameter_names: Vec<String>,
-    /// Metric column names (`e_ult_1`, …), the order of [`WorstPlant::metrics`].
-    pub metric_names: Vec<String>,
-    /// The plants, worst first.
-    pub rows: Vec<WorstPlant>,
-}
-
-/// One of the worst plants.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct WorstPlant {
-    /// Plant index k in the campaign (for `edfj-mc replay --plant k`).
-    pub plant: u64,
-    /// The run diverged.
-    pub diverged: bool,
-    /// Sampled parameter values, in `parameter_names` order.
-    pub parameters: Vec<f64>,
-    /// Metric values (NaN allowed), in `metric_names` order.
-    pub metrics: Vec<f64>,
 }
 
 /// Escapes `s` for HTML text and attribute values.
@@ -277,7 +186,7 @@ pub fn render_report(data: &ReportData) -> String {
                 .map(|f| f.png.len() * 4 / 3 + 256)
                 .sum::<usize>(),
     );
-    let title = format!("edfj-mc campaign — {}", data.scenario);
+    let title = format!("edfj-mc campaign — {}", data.run.scenario);
     let _ = write!(
         h,
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
@@ -303,8 +212,8 @@ pub fn render_report(data: &ReportData) -> String {
         &data.scatters,
         "No scatter plots (no sensitivity could be computed).",
     );
-    sensitivity_section(&mut h, data);
-    worst_section(&mut h, data);
+    sensitivity_section(&mut h, &data.summary.sensitivity);
+    worst_section(&mut h, &data.summary);
     h.push_str("</main>\n");
     h.push_str(SCRIPT);
     h.push_str("\n</body>\n</html>\n");
@@ -316,7 +225,9 @@ pub fn write_report(data: &ReportData, path: &Path) -> io::Result<()> {
     std::fs::write(path, render_report(data))
 }
 
-fn header(h: &mut String, d: &ReportData) {
+fn header(h: &mut String, data: &ReportData) {
+    let d = &data.run;
+    let plants = data.summary.headline.plants;
     let _ = write!(
         h,
         "<header class=\"top\">\n<h1>Monte Carlo campaign: {}</h1>\n<dl class=\"meta\">\n",
@@ -328,18 +239,18 @@ fn header(h: &mut String, d: &ReportData) {
         "—".to_string()
     };
     let items: [(&str, String); 9] = [
-        ("plants", d.plants.to_string()),
+        ("plants", plants.to_string()),
         ("backend", d.backend.clone()),
         ("device", d.device.clone()),
         ("seed", d.seed.to_string()),
         ("sampling method", d.method.clone()),
         ("wall time", wall),
         ("tool version", d.tool_version.clone()),
-        ("scenario hash", d.scenario_hash.clone()),
+        ("scenario hash", data.summary.scenario_sha256.clone()),
         (
             "throughput",
             if d.wall_time_s > 0.0 {
-                format!("{} plants/s", fmt_value(d.plants as f64 / d.wall_time_s))
+                format!("{} plants/s", fmt_value(plants as f64 / d.wall_time_s))
             } else {
                 "—".to_string()
             },
@@ -357,9 +268,9 @@ fn header(h: &mut String, d: &ReportData) {
         );
     }
     h.push_str("</dl>\n");
-    if !d.notes.is_empty() {
+    if !data.notes.is_empty() {
         h.push_str("<ul class=\"notes\">\n");
-        for n in &d.notes {
+        for n in &data.notes {
             let _ = writeln!(h, "<li>{}</li>", escape(n));
         }
         h.push_str("</ul>\n");
@@ -383,12 +294,13 @@ fn format_duration(s: f64) -> String {
 
 fn verdict(h: &mut String, d: &ReportData) {
     h.push_str("<section class=\"verdict\" id=\"verdict\">\n");
-    match &d.pass {
+    let headline = &d.summary.headline;
+    match &headline.spec {
         Some(p) if p.evaluated > 0 => {
             let decimals = if p.evaluated >= 1000 { 2 } else { 1 };
             let class = if p.passes == p.evaluated {
                 "ok"
-            } else if p.rate() >= 0.99 {
+            } else if p.pass_rate >= 0.99 {
                 "warn"
             } else {
                 "bad"
@@ -398,12 +310,12 @@ fn verdict(h: &mut String, d: &ReportData) {
                 "<div class=\"card {class}\" id=\"pass-rate\"><div class=\"label\">pass rate against spec</div>\
                  <div class=\"big\">{}</div>\
                  <div class=\"sub\">{} of {} plants pass · {} % Wilson interval <b>{} – {}</b></div></div>",
-                pct(p.rate(), decimals),
+                pct(p.pass_rate, decimals),
                 p.passes,
                 p.evaluated,
-                escape(&fmt_value(100.0 * p.confidence)),
-                pct(p.lo, decimals),
-                pct(p.hi, decimals),
+                escape(&fmt_value(100.0 * PassRate::CONFIDENCE)),
+                pct(p.interval95[0], decimals),
+                pct(p.interval95[1], decimals),
             );
             let fails = p.evaluated - p.passes;
             let _ = writeln!(
@@ -425,12 +337,12 @@ fn verdict(h: &mut String, d: &ReportData) {
         h,
         "<div class=\"card {}\" id=\"diverged\"><div class=\"label\">diverged runs</div>\
          <div class=\"big\">{}</div><div class=\"sub\">{} of {} plants ({})</div></div>",
-        if d.diverged == 0 { "ok" } else { "bad" },
-        d.diverged,
-        d.diverged,
-        d.plants,
-        if d.plants > 0 {
-            pct(d.diverged as f64 / d.plants as f64, 2)
+        if headline.diverged == 0 { "ok" } else { "bad" },
+        headline.diverged,
+        headline.diverged,
+        headline.plants,
+        if headline.plants > 0 {
+            pct(headline.diverged as f64 / headline.plants as f64, 2)
         } else {
             "—".to_string()
         }
@@ -439,18 +351,24 @@ fn verdict(h: &mut String, d: &ReportData) {
 }
 
 fn spec_section(h: &mut String, d: &ReportData) {
-    if d.spec.is_empty() {
+    let Some(pass) = d
+        .summary
+        .headline
+        .spec
+        .as_ref()
+        .filter(|p| !p.thresholds.is_empty())
+    else {
         return;
-    }
+    };
     h.push_str("<h2 id=\"spec\">Spec</h2>\n<div class=\"tablewrap\"><table>\n<tr><th class=\"l\">metric</th><th>limit</th><th class=\"l\">unit</th><th class=\"l\">rule</th></tr>\n");
-    for s in &d.spec {
+    for s in &pass.thresholds {
         let _ = writeln!(
             h,
             "<tr><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td><td class=\"l\">pass when every joint's {} ≤ {}</td></tr>",
-            escape(&s.metric),
+            escape(&s.key),
             num(Some(s.limit)),
             escape(&s.unit),
-            escape(&s.metric),
+            escape(&s.key),
             num(Some(s.limit)),
         );
     }
@@ -459,7 +377,7 @@ fn spec_section(h: &mut String, d: &ReportData) {
 
 fn summary_section(h: &mut String, d: &ReportData) {
     h.push_str("<h2 id=\"summary\">Summary statistics</h2>\n");
-    if d.summary.is_empty() {
+    if d.summary.metrics.is_empty() {
         h.push_str("<p class=\"muted\">No metrics.</p>\n");
         return;
     }
@@ -470,11 +388,11 @@ fn summary_section(h: &mut String, d: &ReportData) {
          <th>joint</th><th class=\"l\">unit</th><th>count</th><th>mean</th><th>std</th><th>min</th>\
          <th>p50</th><th>p90</th><th>p95</th><th>p99</th><th>max</th></tr>\n",
     );
-    let mut prev: Option<&str> = None;
-    for r in &d.summary {
+    let mut prev = None;
+    for r in &d.summary.metrics {
         let s = &r.stats;
-        let group = prev.is_some_and(|p| p != r.metric);
-        prev = Some(&r.metric);
+        let group = prev.is_some_and(|p| p != r.name.metric);
+        prev = Some(r.name.metric);
         let cell = |v: Option<f64>, check: bool| -> String {
             let over = check && matches!((v, r.limit), (Some(x), Some(l)) if x > l);
             let class = if over {
@@ -490,8 +408,8 @@ fn summary_section(h: &mut String, d: &ReportData) {
             h,
             "<tr{}><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td><td>{}</td>{}{}{}{}{}{}{}{}</tr>",
             if group { " class=\"group\"" } else { "" },
-            escape(&r.metric),
-            r.joint.map_or("—".to_string(), |j| j.to_string()),
+            escape(r.name.metric.name()),
+            r.name.joint,
             escape(&r.unit),
             s.count,
             cell(s.mean, true),
@@ -576,9 +494,9 @@ fn sensitivity_table(h: &mut String, rows: &[Sensitivity], top: Option<usize>) {
     h.push_str("</table></div>\n");
 }
 
-fn sensitivity_section(h: &mut String, d: &ReportData) {
+fn sensitivity_section(h: &mut String, sensitivity: &[Sensitivity]) {
     h.push_str("<h2 id=\"sensitivity\">Sensitivity (Spearman rank correlation)</h2>\n");
-    if d.sensitivity.is_empty() {
+    if sensitivity.is_empty() {
         h.push_str("<p class=\"muted\">No sensitivities could be computed.</p>\n");
         return;
     }
@@ -588,36 +506,36 @@ fn sensitivity_section(h: &mut String, d: &ReportData) {
          where both are finite; |ρ| near 1 means the metric rises (ρ &gt; 0) or falls (ρ &lt; 0) \
          monotonically with the parameter. Top {SENSITIVITY_TOP} per metric:</p>"
     );
-    sensitivity_table(h, &d.sensitivity, Some(SENSITIVITY_TOP));
+    sensitivity_table(h, sensitivity, Some(SENSITIVITY_TOP));
     h.push_str("<details><summary>Full table</summary>\n");
-    sensitivity_table(h, &d.sensitivity, None);
+    sensitivity_table(h, sensitivity, None);
     h.push_str("</details>\n");
 }
 
-fn worst_section(h: &mut String, d: &ReportData) {
-    let w = &d.worst;
+fn worst_section(h: &mut String, d: &Summary) {
+    let rows = &d.worst;
     h.push_str("<h2 id=\"worst\">Worst plants</h2>\n");
-    if w.rows.is_empty() {
+    let Some(first) = rows.first() else {
         h.push_str("<p class=\"muted\">No plants listed.</p>\n");
         return;
-    }
+    };
     let _ = writeln!(
         h,
         "<p class=\"muted\">{}One column per plant, worst first; values above the spec limit are in red. \
          Re-simulate one with <code>edfj-mc replay DIR --plant K --out DIR2</code>.</p>",
-        if w.ranked_by.is_empty() {
+        if d.worst_ranked_by.is_empty() {
             String::new()
         } else {
-            format!("Ranked by {}. ", escape(&w.ranked_by))
+            format!("Ranked by {}. ", escape(&d.worst_ranked_by))
         }
     );
     // Transposed (a row per column of plants.csv) so that metrics and parameters both fit.
     h.push_str("<div class=\"tablewrap\"><table class=\"worst\">\n<tr><th class=\"l\">plant</th>");
-    for r in &w.rows {
+    for r in rows {
         let _ = write!(h, "<th>{}</th>", r.plant);
     }
     h.push_str("</tr>\n<tr><td class=\"l\">diverged</td>");
-    for r in &w.rows {
+    for r in rows {
         if r.diverged {
             h.push_str("<td class=\"over\">yes</td>");
         } else {
@@ -625,16 +543,20 @@ fn worst_section(h: &mut String, d: &ReportData) {
         }
     }
     h.push_str("</tr>\n");
-    let cols = w.rows.len() + 1;
+    let cols = rows.len() + 1;
     let _ = writeln!(
         h,
         "<tr class=\"group\"><th class=\"l\" colspan=\"{cols}\">metrics</th></tr>"
     );
-    for (i, name) in w.metric_names.iter().enumerate() {
-        let limit = limit_of(&d.spec, name);
-        let _ = write!(h, "<tr><td class=\"l\">{}</td>", escape(name));
-        for r in &w.rows {
-            let v = r.metrics.get(i).copied().unwrap_or(f64::NAN);
+    for (i, (column, _)) in first.metrics.iter().enumerate() {
+        let limit = d
+            .metrics
+            .iter()
+            .find(|m| m.name == *column)
+            .and_then(|m| m.limit);
+        let _ = write!(h, "<tr><td class=\"l\">{}</td>", escape(&column.name()));
+        for r in rows {
+            let v = r.metrics.get(i).and_then(|m| m.1).unwrap_or(f64::NAN);
             let class = if matches!(limit, Some(l) if v.is_finite() && v > l) {
                 " class=\"over\""
             } else if !v.is_finite() {
@@ -650,10 +572,10 @@ fn worst_section(h: &mut String, d: &ReportData) {
         h,
         "<tr class=\"group\"><th class=\"l\" colspan=\"{cols}\">sampled parameters</th></tr>"
     );
-    for (i, name) in w.parameter_names.iter().enumerate() {
+    for (i, (name, _)) in first.parameters.iter().enumerate() {
         let _ = write!(h, "<tr><td class=\"l\">{}</td>", escape(name));
-        for r in &w.rows {
-            let v = r.parameters.get(i).copied().unwrap_or(f64::NAN);
+        for r in rows {
+            let v = r.parameters.get(i).map_or(f64::NAN, |p| p.1);
             let _ = write!(h, "<td>{}</td>", num(Some(v)));
         }
         h.push_str("</tr>\n");
@@ -661,22 +583,10 @@ fn worst_section(h: &mut String, d: &ReportData) {
     h.push_str("</table></div>\n");
 }
 
-/// The spec limit of a metric column such as `e_ult_2` (or `e_ult`).
-fn limit_of(spec: &[SpecLimit], column: &str) -> Option<f64> {
-    spec.iter()
-        .find(|s| {
-            column == s.metric
-                || column
-                    .strip_prefix(s.metric.as_str())
-                    .and_then(|rest| rest.strip_prefix('_'))
-                    .is_some_and(|j| !j.is_empty() && j.chars().all(|c| c.is_ascii_digit()))
-        })
-        .map(|s| s.limit)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::report::summary::Headline;
 
     #[test]
     fn escapes_everything() {
@@ -687,24 +597,20 @@ mod tests {
     }
 
     #[test]
-    fn limit_matches_per_joint_columns() {
-        let spec = vec![SpecLimit {
-            metric: "e_ult".into(),
-            limit: 0.05,
-            unit: "rad".into(),
-        }];
-        assert_eq!(limit_of(&spec, "e_ult_2"), Some(0.05));
-        assert_eq!(limit_of(&spec, "e_ult"), Some(0.05));
-        assert_eq!(limit_of(&spec, "e_ultra_2"), None);
-        assert_eq!(limit_of(&spec, "e_max_1"), None);
-    }
-
-    #[test]
     fn page_is_self_contained_and_escaped() {
         let data = ReportData {
-            scenario: "<script>alert(1)</script>".into(),
-            plants: 10,
-            pass: Some(PassRate::wilson95(8, 10)),
+            run: RunInfo {
+                scenario: "<script>alert(1)</script>".into(),
+                ..Default::default()
+            },
+            summary: Summary {
+                headline: Headline {
+                    plants: 10,
+                    diverged: 0,
+                    spec: Some(PassRate::new(Vec::new(), 8, 10)),
+                },
+                ..Default::default()
+            },
             histograms: vec![Figure {
                 title: "a\"b".into(),
                 caption: "c<d".into(),

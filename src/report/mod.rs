@@ -5,4 +5,5 @@ pub mod font;
 pub mod histplot;
 pub mod html;
 pub mod output;
+pub mod summary;
 pub mod trajectory;

@@ -127,14 +127,20 @@ fn move_tree(from: &Path, to: &Path) -> io::Result<()> {
     Ok(())
 }
 
-/// Writes `bytes` to `path` atomically (temporary file in the same directory, then rename).
+/// Writes `bytes` to `path` atomically: to a temporary file in the same directory
+/// (`name.ext.tmp`), flushed to disk, then renamed over `path`.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    use std::io::Write as _;
     let tmp = path.with_extension(format!(
         "{}.tmp",
         path.extension()
             .map(|e| e.to_string_lossy().to_string())
             .unwrap_or_default()
     ));
-    std::fs::write(&tmp, bytes)?;
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
     std::fs::rename(&tmp, path)
 }

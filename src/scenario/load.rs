@@ -1,8 +1,8 @@
 //! Loading and validating a scenario. Every value is checked before any work starts; an
 //! error names the key path and the reason (campaign.md: unknown keys are errors).
 
+use super::error::ScenarioError;
 use super::overrides;
-use super::ScenarioError;
 use crate::model::params::*;
 use std::path::Path;
 use toml::Value;

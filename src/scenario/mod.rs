@@ -1,31 +1,12 @@
 //! Scenario files (campaign.md): TOML in, validated [`RunParams`](crate::model::params::RunParams)
 //! out, with every error naming the key path and the reason.
 
+pub mod error;
 pub mod load;
 pub mod overrides;
 
+pub use error::ScenarioError;
 pub use load::{load_file, load_str, Scenario};
-
-/// A scenario that cannot be used: the key path (`actual.mass`, `disturbance.0.t_on`, or the
-/// file for a syntax error) and the reason.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{key}: {reason}")]
-pub struct ScenarioError {
-    /// Dotted key path.
-    pub key: String,
-    /// What is wrong with it.
-    pub reason: String,
-}
-
-impl ScenarioError {
-    /// Builds an error for `key`.
-    pub fn new(key: impl Into<String>, reason: impl Into<String>) -> Self {
-        Self {
-            key: key.into(),
-            reason: reason.into(),
-        }
-    }
-}
 
 /// The paper scenario (`scenarios/paper.toml`), built into the binary for `bench`.
 pub const PAPER_TOML: &str = include_str!("../../scenarios/paper.toml");

@@ -1,7 +1,7 @@
 //! `--set key=value` overrides, applied to the TOML tree before validation, so an override
 //! is checked exactly like a value written in the file.
 
-use super::ScenarioError;
+use super::error::ScenarioError;
 use toml::Value;
 
 /// Parses `key=value`. The value is read as a TOML value (`1e-4`, `[1, 2, 3]`, `"lhs"`);

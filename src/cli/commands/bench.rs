@@ -3,19 +3,10 @@
 
 use crate::backend::cpu::CpuBackend;
 use crate::backend::Precision;
-use crate::bench::{self, BenchError, BenchRow};
+use crate::bench::{self, BenchRow};
 use crate::cli::args::{BackendKind, BenchArgs};
-use crate::cli::CliError;
+use crate::cli::error::CliError;
 use crate::scenario::{load_file, load_str};
-
-impl From<BenchError> for CliError {
-    fn from(e: BenchError) -> Self {
-        match e {
-            BenchError::Backend(b) => CliError::Backend(b),
-            BenchError::Diverged => CliError::Failed(e.to_string()),
-        }
-    }
-}
 
 /// Runs the command.
 pub fn run(a: BenchArgs) -> Result<(), CliError> {

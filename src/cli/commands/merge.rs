@@ -1,12 +1,12 @@
 //! `edfj-mc merge`: combine shard outputs into the output of the whole campaign.
 
-use crate::campaign::engine;
+use crate::campaign::merge::merge;
 use crate::cli::args::MergeArgs;
-use crate::cli::CliError;
+use crate::cli::error::CliError;
 
 /// Runs the command.
 pub fn run(a: MergeArgs) -> Result<(), CliError> {
-    let report = engine::merge(&a.shards, &a.out, a.force)?;
+    let report = merge(&a.shards, &a.out, a.force)?;
     println!(
         "merged {} shards: {} plants",
         a.shards.len(),

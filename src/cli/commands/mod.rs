@@ -1,4 +1,5 @@
-//! One module per command, plus what they share: backend selection and manifests.
+//! One module per command, plus what they share: backend selection and the outputs of a
+//! traced run (`simulate`, `replay`).
 
 pub mod bench;
 pub mod merge;
@@ -8,9 +9,12 @@ pub mod simulate;
 pub mod validate;
 
 use super::args::{BackendArgs, BackendKind};
-use super::CliError;
 use crate::backend::cpu::CpuBackend;
 use crate::backend::{Backend, Precision};
+use crate::cli::error::{io_err, CliError};
+use crate::report::output::Staged;
+use crate::report::{figures, trajectory};
+use crate::sim::run::RunOutput;
 
 /// Builds the backend a command asked for. `auto` takes a hardware GPU when there is one
 /// and the CPU otherwise (a CPU Vulkan device such as lavapipe is never chosen by `auto`).
@@ -68,4 +72,29 @@ pub fn gpu_backend(
     Ok(Some(Box::new(b)))
 }
 
-pub use crate::campaign::engine::scenario_hash;
+/// Writes `trajectory.csv`, `metrics.json` and the paper's figures (titled `title`) of a
+/// traced run into `stage`.
+pub fn write_traced_run(
+    stage: &Staged,
+    out: &RunOutput,
+    backend: &dyn Backend,
+    device: &str,
+    title: &str,
+) -> Result<(), CliError> {
+    let path = stage.path("trajectory.csv");
+    trajectory::write_trajectory(&path, &out.trace).map_err(io_err(&path))?;
+    let path = stage.path("metrics.json");
+    trajectory::write_metrics(
+        &path,
+        &trajectory::MetricsFile {
+            metrics: &out.metrics,
+            backend: backend.name(),
+            precision: backend.precision().name(),
+            device,
+        },
+    )
+    .map_err(io_err(&path))?;
+    let dir = stage.path(".");
+    figures::write_figures(&dir, &out.trace, title).map_err(io_err(&dir))?;
+    Ok(())
+}

@@ -2,27 +2,27 @@
 //! figures, and check its metrics against the stored ones.
 
 use super::select_backend;
-use crate::campaign::engine::Campaign;
-use crate::campaign::table;
+use crate::backend::Backend;
+use crate::campaign::manifest::{self, Command, Manifest, ReplayRecord};
+use crate::campaign::table::{self, Row};
+use crate::campaign::Campaign;
 use crate::cli::args::{BackendArgs, BackendKind, ReplayArgs};
-use crate::cli::{io_err, CliError};
+use crate::cli::error::{io_err, CliError};
 use crate::metric::column_values;
 use crate::report::output::{check_writable, Staged};
-use crate::report::{figures, trajectory};
+use crate::report::trajectory;
+use crate::sim::metrics::RunMetrics;
 use std::io::BufRead;
+use std::path::Path;
 
 /// Runs the command.
 pub fn run(a: ReplayArgs) -> Result<(), CliError> {
-    let manifest_path = a.campaign.join("manifest.json");
-    let manifest: serde_json::Value = std::fs::read(&manifest_path)
-        .ok()
-        .and_then(|b| serde_json::from_slice(&b).ok())
-        .ok_or_else(|| {
-            CliError::BadInput(format!(
-                "{}: not a campaign output (no readable manifest.json)",
-                a.campaign.display()
-            ))
-        })?;
+    let stored_manifest = Manifest::read(&a.campaign).map_err(|_| {
+        CliError::BadInput(format!(
+            "{}: not a campaign output (no readable manifest.json)",
+            a.campaign.display()
+        ))
+    })?;
     let campaign = Campaign::load(&a.campaign.join("scenario.toml"), &[])?;
     let n = campaign.plan.plants();
     if a.plant >= n {
@@ -36,28 +36,7 @@ pub fn run(a: ReplayArgs) -> Result<(), CliError> {
             "--trace-every: must be at least 1".into(),
         ));
     }
-    // The stored row, if this output covers the plant.
-    let plants_path = a.campaign.join("plants.csv");
-    let f = std::fs::File::open(&plants_path).map_err(io_err(&plants_path))?;
-    let np = campaign.plan.columns().len();
-    let mut stored = None;
-    for line in std::io::BufReader::new(f).lines().skip(1) {
-        let line = line.map_err(io_err(&plants_path))?;
-        if line.split(',').next() == Some(&a.plant.to_string()) {
-            stored = Some(
-                table::parse_row(&line, np)
-                    .map_err(|e| CliError::BadInput(format!("{}: {e}", plants_path.display())))?,
-            );
-            break;
-        }
-    }
-    let stored = stored.ok_or_else(|| {
-        CliError::BadInput(format!(
-            "{}: plant {} is not in this output (another shard?)",
-            plants_path.display(),
-            a.plant
-        ))
-    })?;
+    let stored = stored_row(&a.campaign, a.plant, campaign.plan.columns().len())?;
     check_writable(&a.out, a.force)?;
     let (values, params) = campaign.plant(a.plant)?;
     if values != stored.params {
@@ -66,83 +45,38 @@ pub fn run(a: ReplayArgs) -> Result<(), CliError> {
             a.plant, stored.params
         )));
     }
-    let backend_kind = match a.backend {
-        Some(b) => b,
-        None => match manifest["backend"].as_str() {
-            Some("gpu") => BackendKind::Gpu,
-            _ => BackendKind::Cpu,
-        },
-    };
-    let precision = a.precision.clone().or_else(|| {
-        manifest["precision"]
-            .as_str()
-            .map(String::from)
-            .filter(|_| backend_kind == BackendKind::Cpu)
-    });
-    let backend = select_backend(&BackendArgs {
-        backend: backend_kind,
-        precision,
-        adapter: a.adapter.clone(),
-        threads: 1,
-    })?;
+    let backend = replay_backend(&a, &stored_manifest)?;
     let every = a
         .trace_every
         .unwrap_or_else(|| trajectory::default_trace_every(params.simulation.dt));
     let out = backend.simulate_traced(&params, every)?;
 
     let stage = Staged::new(&a.out).map_err(io_err(&a.out))?;
-    let p = stage.path("trajectory.csv");
-    trajectory::write_trajectory(&p, &out.trace).map_err(io_err(&p))?;
     let device = backend.device();
-    let p = stage.path("metrics.json");
-    trajectory::write_metrics(
-        &p,
-        &trajectory::MetricsFile {
-            metrics: &out.metrics,
-            backend: backend.name(),
-            precision: backend.precision().name(),
-            device: &device,
-        },
-    )
-    .map_err(io_err(&p))?;
-    let dir = stage.path(".");
-    figures::write_figures(
-        &dir,
-        &out.trace,
-        &format!("{}, plant {}", campaign.name, a.plant),
-    )
-    .map_err(io_err(&dir))?;
-
-    let now = column_values(&out.metrics);
-    let worst = if out.metrics.diverged {
-        0.0
-    } else {
-        now.iter()
-            .zip(&stored.metrics)
-            .map(|(now, was)| ((now - was) / was).abs())
-            .fold(0.0f64, f64::max)
-    };
+    let title = format!("{}, plant {}", campaign.name, a.plant);
+    super::write_traced_run(&stage, &out, backend.as_ref(), &device, &title)?;
+    let worst = max_relative_difference(&out.metrics, &stored);
     let same = out.metrics.diverged == stored.diverged && (out.metrics.diverged || worst == 0.0);
-    let manifest_out = serde_json::json!({
-        "tool": "edfj-mc",
-        "version": env!("CARGO_PKG_VERSION"),
-        "command": "replay",
-        "campaign": a.campaign.display().to_string(),
-        "plant": a.plant,
-        "parameters": campaign.plan.columns().into_iter().zip(values.iter().copied()).collect::<Vec<_>>(),
-        "scenario_sha256": campaign.hash,
-        "backend": backend.name(),
-        "precision": backend.precision().name(),
-        "device": device,
-        "metrics_equal_stored": same,
-        "max_relative_difference": worst,
-    });
-    let p = stage.path("manifest.json");
-    std::fs::write(
-        &p,
-        serde_json::to_string_pretty(&manifest_out).unwrap_or_default() + "\n",
-    )
-    .map_err(io_err(&p))?;
+    let manifest = Manifest::new(
+        &campaign.hash,
+        backend.name(),
+        backend.precision().name(),
+        &device,
+        Command::Replay(ReplayRecord {
+            campaign: a.campaign.display().to_string(),
+            plant: a.plant,
+            parameters: campaign
+                .plan
+                .columns()
+                .into_iter()
+                .zip(values.iter().copied())
+                .collect(),
+            metrics_equal_stored: same,
+            max_relative_difference: worst,
+        }),
+    );
+    let p = stage.path(manifest::FILE);
+    manifest.write(&p).map_err(io_err(&p))?;
     let dir = stage.commit().map_err(io_err(&a.out))?;
     println!(
         "replayed plant {} of {} on {} {}",
@@ -166,4 +100,54 @@ pub fn run(a: ReplayArgs) -> Result<(), CliError> {
     }
     println!("wrote {}", dir.display());
     Ok(())
+}
+
+/// Plant `plant`'s row of `campaign/plants.csv` (an error if this output does not cover it).
+fn stored_row(campaign: &Path, plant: usize, n_params: usize) -> Result<Row, CliError> {
+    let plants_path = campaign.join("plants.csv");
+    let f = std::fs::File::open(&plants_path).map_err(io_err(&plants_path))?;
+    let key = plant.to_string();
+    for line in std::io::BufReader::new(f).lines().skip(1) {
+        let line = line.map_err(io_err(&plants_path))?;
+        if line.split(',').next() == Some(key.as_str()) {
+            return table::parse_row(&line, n_params)
+                .map_err(|e| CliError::BadInput(format!("{}: {e}", plants_path.display())));
+        }
+    }
+    Err(CliError::BadInput(format!(
+        "{}: plant {plant} is not in this output (another shard?)",
+        plants_path.display()
+    )))
+}
+
+/// The backend asked for, else the campaign's backend and precision (one thread).
+fn replay_backend(a: &ReplayArgs, stored: &Manifest) -> Result<Box<dyn Backend>, CliError> {
+    let backend_kind = match a.backend {
+        Some(b) => b,
+        None if stored.backend == "gpu" => BackendKind::Gpu,
+        None => BackendKind::Cpu,
+    };
+    let precision = a
+        .precision
+        .clone()
+        .or_else(|| (backend_kind == BackendKind::Cpu).then(|| stored.precision.clone()));
+    select_backend(&BackendArgs {
+        backend: backend_kind,
+        precision,
+        adapter: a.adapter.clone(),
+        threads: 1,
+    })
+}
+
+/// The largest relative difference of the metric columns from the stored row (0 for a
+/// diverged run).
+fn max_relative_difference(now: &RunMetrics, stored: &Row) -> f64 {
+    if now.diverged {
+        return 0.0;
+    }
+    column_values(now)
+        .iter()
+        .zip(&stored.metrics)
+        .map(|(now, was)| ((now - was) / was).abs())
+        .fold(0.0f64, f64::max)
 }

@@ -1,10 +1,11 @@
 //! `edfj-mc run`: a Monte Carlo campaign (or one shard of it).
 
 use super::select_backend;
-use crate::campaign::engine::{self, Campaign, RunOptions};
+use crate::campaign::engine::{self, RunOptions};
 use crate::campaign::shard::Shard;
+use crate::campaign::Campaign;
 use crate::cli::args::RunArgs;
-use crate::cli::CliError;
+use crate::cli::error::CliError;
 
 /// The shard from `--shard`, else from Slurm's array variables, else the whole campaign.
 pub fn resolve_shard(flag: Option<&str>) -> Result<Shard, CliError> {
@@ -85,7 +86,7 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
 }
 
 /// Prints the pass rate and divergence count.
-pub fn print_headline(a: &crate::campaign::aggregate::Aggregated) {
+pub fn print_headline(a: &crate::report::summary::Headline) {
     println!("  diverged: {} of {}", a.diverged, a.plants);
     if let Some(s) = &a.spec {
         let keys: Vec<String> = s

@@ -1,11 +1,13 @@
 //! `edfj-mc simulate`: one plant with its full trajectory, metrics and the paper's figures.
 
-use super::{scenario_hash, select_backend};
+use super::select_backend;
+use crate::campaign::manifest::{self, Command, Manifest, SimulateRecord};
+use crate::campaign::{file_stem, scenario_hash, scenario_text};
 use crate::cli::args::SimulateArgs;
-use crate::cli::{io_err, CliError};
+use crate::cli::error::{io_err, CliError};
 use crate::metric::Metric;
 use crate::report::output::{check_writable, Staged};
-use crate::report::{figures, trajectory};
+use crate::report::trajectory;
 use crate::scenario::load_file;
 use std::time::Instant;
 
@@ -29,52 +31,27 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
     let wall = start.elapsed().as_secs_f64();
 
     let stage = Staged::new(&a.out).map_err(io_err(&a.out))?;
-    let path = stage.path("trajectory.csv");
-    trajectory::write_trajectory(&path, &out.trace).map_err(io_err(&path))?;
     let device = backend.device();
-    let path = stage.path("metrics.json");
-    trajectory::write_metrics(
-        &path,
-        &trajectory::MetricsFile {
-            metrics: &out.metrics,
-            backend: backend.name(),
-            precision: backend.precision().name(),
-            device: &device,
-        },
-    )
-    .map_err(io_err(&path))?;
-    let title = a
-        .scenario
-        .scenario
-        .file_stem()
-        .map(|s| s.to_string_lossy().to_string())
-        .unwrap_or_default();
-    let fig_dir = stage.path(".");
-    figures::write_figures(&fig_dir, &out.trace, &title).map_err(io_err(&fig_dir))?;
+    let title = file_stem(&a.scenario.scenario).unwrap_or_default();
+    super::write_traced_run(&stage, &out, backend.as_ref(), &device, &title)?;
     let path = stage.path("scenario.toml");
-    std::fs::write(&path, toml::to_string(&scn.source).unwrap_or_default())
-        .map_err(io_err(&path))?;
-    let manifest = serde_json::json!({
-        "tool": "edfj-mc",
-        "version": env!("CARGO_PKG_VERSION"),
-        "command": "simulate",
-        "scenario": a.scenario.scenario.display().to_string(),
-        "scenario_sha256": scenario_hash(&scn.source),
-        "overrides": a.scenario.sets,
-        "backend": backend.name(),
-        "precision": backend.precision().name(),
-        "device": device,
-        "dt": p.simulation.dt,
-        "steps": out.metrics.steps,
-        "trace_every": every,
-        "wall_time_s": wall,
-    });
-    let path = stage.path("manifest.json");
-    std::fs::write(
-        &path,
-        serde_json::to_string_pretty(&manifest).unwrap_or_default() + "\n",
-    )
-    .map_err(io_err(&path))?;
+    std::fs::write(&path, scenario_text(&scn.source)?).map_err(io_err(&path))?;
+    let manifest = Manifest::new(
+        &scenario_hash(&scn.source)?,
+        backend.name(),
+        backend.precision().name(),
+        &device,
+        Command::Simulate(SimulateRecord {
+            scenario: a.scenario.scenario.display().to_string(),
+            overrides: a.scenario.sets.clone(),
+            dt: p.simulation.dt,
+            steps: out.metrics.steps,
+            trace_every: every,
+            wall_time_s: wall,
+        }),
+    );
+    let path = stage.path(manifest::FILE);
+    manifest.write(&path).map_err(io_err(&path))?;
     let dir = stage.commit().map_err(io_err(&a.out))?;
 
     let m = &out.metrics;

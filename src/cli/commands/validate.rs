@@ -7,7 +7,7 @@ use crate::backend::gpu::GpuBackend;
 use crate::backend::{Backend, Precision};
 use crate::campaign::CampaignPlan;
 use crate::cli::args::ValidateArgs;
-use crate::cli::CliError;
+use crate::cli::error::CliError;
 use crate::metric::{column_names, column_values};
 use crate::model::params::RunParams;
 use crate::scenario::load_file;
