@@ -27,6 +27,7 @@ use crate::report::histplot::{self, HistogramPlot, ScatterPlot};
 use crate::report::html::{self, Figure, ReportData, RunInfo};
 use crate::report::output::Staged;
 use crate::report::summary::{ColumnStats, Headline, PassRate, SpecThreshold, Summary, WorstPlant};
+use crate::scenario::schema;
 use crate::stats::{self, Histogram, MetricSummary, Sensitivity};
 use std::io::{BufRead, BufReader, BufWriter, Read, Write};
 use std::ops::Range;
@@ -508,7 +509,7 @@ fn scatter_figures(
                 metric: &top.metric,
                 metric_unit: col.unit(),
                 parameter: &top.parameter,
-                parameter_unit: param_unit(&top.parameter),
+                parameter_unit: schema::column_unit(&top.parameter),
                 rho: Some(top.rho),
                 threshold: spec.limit_of(col),
             },
@@ -524,35 +525,6 @@ fn scatter_figures(
         figures.push(Figure::from_png_file(&title, &caption, &png).map_err(io(&png))?);
     }
     Ok(figures)
-}
-
-/// The unit of a sampled parameter column, from its key path.
-pub fn param_unit(column: &str) -> &'static str {
-    let path = column
-        .trim_end_matches(|c: char| c.is_ascii_digit())
-        .trim_end_matches('_');
-    let last = path.rsplit('.').next().unwrap_or("");
-    let section = path.split('.').next().unwrap_or("");
-    match (section, last) {
-        (_, "mass") => "kg",
-        (_, "length") => "m",
-        (_, "inertia") | (_, "j") => "kg m²",
-        (_, "gravity") => "m/s²",
-        (_, "friction") | (_, "b") => "N m s/rad",
-        (_, "km") => "N m/rad",
-        (_, "h") => "N m/A",
-        (_, "r") => "Ω",
-        (_, "ke") => "V s/rad",
-        (_, "l") | (_, "g_hat0") => "H",
-        ("simulation", "disturbance_scale") => "",
-        ("simulation", _) | (_, "t_on") | (_, "t_off") | (_, "tau") => "s",
-        (_, "k") | (_, "lambda") => "1/s",
-        (_, "omega") => "rad/s",
-        (_, "phase") => "rad",
-        ("reference", "amplitude") => "rad",
-        ("disturbance", _) => "N m or V",
-        _ => "",
-    }
 }
 
 // ---------------------------------------------------------------------------------------

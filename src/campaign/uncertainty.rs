@@ -2,9 +2,10 @@
 //!
 //! Each entry is keyed by a key path of the scenario (`"actual.mass"`, `"controller.k"`,
 //! `"disturbance.0.bias"`) and is an inline table `{ dist = …, <fields>, shared = bool }`.
-//! The registry below knows every numeric key, its width (3 per joint, 4 for
-//! `controller.k`/`sigma`, 1 for scalars) and its admissible sign, so that a distribution
-//! that can leave the admissible range is refused at load time, naming the key. Errors are
+//! The scenario schema ([`crate::scenario::schema`]) knows every numeric key, its width (3
+//! per joint, 4 for `controller.k`/`sigma`, 1 for scalars) and its admissible sign, so that
+//! a distribution that can leave the admissible range is refused at load time, naming the
+//! key. Errors are
 //! keyed `uncertainty."P"` for the entry and `uncertainty."P".field` for one of its fields,
 //! which is also how the key is written in TOML.
 //!
@@ -14,30 +15,9 @@
 use super::distributions::{norm_cdf, Distribution, TruncNormal};
 use crate::model::params::RunParams;
 use crate::scenario::load::kind;
+use crate::scenario::schema::{self, NumericKey, Support};
 use crate::scenario::ScenarioError;
 use toml::Value;
-
-/// The admissible sign of a quantity.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Support {
-    /// Strictly positive (mass, length, inertia, L, R, J, B, Km, H, Ke, gains, time steps).
-    Positive,
-    /// Zero or above (gravity, friction, adaptation gains, leakages, disturbance scale).
-    NonNegative,
-    /// Any finite value (reference, disturbance shape, ĝ(0)).
-    Any,
-}
-
-/// What the registry knows of a key path.
-#[derive(Clone, Debug, PartialEq)]
-pub struct KeyInfo {
-    /// Entries of the key (1 for a scalar).
-    pub width: usize,
-    /// Admissible sign.
-    pub support: Support,
-    /// The scenario's resolved value of each entry.
-    pub base: Vec<f64>,
-}
 
 /// One randomised key.
 #[derive(Clone, Debug, PartialEq)]
@@ -80,148 +60,6 @@ fn field_key(path: &str, field: &str) -> String {
     format!("uncertainty.\"{path}\".{field}")
 }
 
-const SECTIONS: &str =
-    "simulation.*, nominal.*, actual.*, controller.*, reference.*, disturbance.N.*";
-
-/// Looks up a key path in the registry, with the scenario's values as base.
-pub fn lookup(path: &str, run: &RunParams) -> Result<KeyInfo, ScenarioError> {
-    use Support::*;
-    let err = |reason: String| ScenarioError::new(entry_key(path), reason);
-    let unknown = |section: &str, keys: &str| {
-        err(format!(
-            "unknown key path `{path}` ({section} has the numeric keys {keys})"
-        ))
-    };
-    let v3 = |v: &[f64; 3], s: Support| KeyInfo {
-        width: 3,
-        support: s,
-        base: v.to_vec(),
-    };
-    let v1 = |v: f64, s: Support| KeyInfo {
-        width: 1,
-        support: s,
-        base: vec![v],
-    };
-    let segs: Vec<&str> = path.split('.').collect();
-    match segs.as_slice() {
-        ["simulation", f] => {
-            let s = &run.simulation;
-            Ok(match *f {
-                "t_end" => v1(s.t_end, Positive),
-                "dt" => v1(s.dt, Positive),
-                "t_settle" => v1(s.t_settle, NonNegative),
-                "disturbance_scale" => v1(s.disturbance_scale, NonNegative),
-                _ => {
-                    return Err(unknown(
-                        "[simulation]",
-                        "t_end, dt, t_settle, disturbance_scale",
-                    ))
-                }
-            })
-        }
-        [sec @ ("nominal" | "actual"), f] => {
-            let (arm, drive) = if *sec == "nominal" {
-                (&run.nominal.arm, &run.nominal.drive)
-            } else {
-                (&run.actual.arm, &run.actual.drive)
-            };
-            Ok(match *f {
-                "mass" => v3(&arm.mass, Positive),
-                "length" => v3(&arm.length, Positive),
-                "inertia" => v3(&arm.inertia, Positive),
-                "gravity" => v1(arm.gravity, NonNegative),
-                "friction" => v3(&arm.friction, NonNegative),
-                "km" => v3(&drive.km, Positive),
-                "j" => v3(&drive.j, Positive),
-                "b" => v3(&drive.b, Positive),
-                "h" => v3(&drive.h, Positive),
-                "r" => v3(&drive.r, Positive),
-                "ke" => v3(&drive.ke, Positive),
-                "l" if *sec == "actual" => v3(&run.actual.l, Positive),
-                _ => {
-                    return Err(unknown(
-                        &format!("[{sec}]"),
-                        if *sec == "actual" {
-                            "mass, length, inertia, gravity, friction, km, j, b, h, r, ke, l"
-                        } else {
-                            "mass, length, inertia, gravity, friction, km, j, b, h, r, ke"
-                        },
-                    ))
-                }
-            })
-        }
-        ["controller", f] => {
-            let c = &run.controller;
-            Ok(match *f {
-                "k" => KeyInfo {
-                    width: 4,
-                    support: Positive,
-                    base: c.k.to_vec(),
-                },
-                "lambda" => v3(&c.lambda, Positive),
-                "gamma1" => v3(&c.gamma[0], NonNegative),
-                "gamma2" => v3(&c.gamma[1], NonNegative),
-                "gamma3" => v3(&c.gamma[2], NonNegative),
-                "gamma4" => v3(&c.gamma[3], NonNegative),
-                "sigma" => KeyInfo {
-                    width: 4,
-                    support: NonNegative,
-                    base: c.sigma.to_vec(),
-                },
-                "tau" => v3(&c.tau, Positive),
-                "g_hat0" => v3(&c.g_hat0, Any),
-                _ => {
-                    return Err(unknown(
-                        "[controller]",
-                        "k, lambda, gamma1, gamma2, gamma3, gamma4, sigma, tau, g_hat0",
-                    ))
-                }
-            })
-        }
-        ["reference", f] => {
-            let r = &run.reference;
-            Ok(match *f {
-                "amplitude" => v3(&r.amplitude, Any),
-                "omega" => v3(&r.omega, Any),
-                "phase" => v3(&r.phase, Any),
-                _ => return Err(unknown("[reference]", "amplitude, omega, phase")),
-            })
-        }
-        ["disturbance", idx, f] => {
-            let n = run.disturbances.len();
-            let i: usize = idx.parse().map_err(|_| {
-                err(format!(
-                    "unknown key path `{path}`: `{idx}` is not a disturbance index (0 to {})",
-                    n.saturating_sub(1)
-                ))
-            })?;
-            let d = run.disturbances.get(i).ok_or_else(|| {
-                err(format!(
-                    "disturbance {i} does not exist (the scenario has {n} [[disturbance]] table{})",
-                    if n == 1 { "" } else { "s" }
-                ))
-            })?;
-            Ok(match *f {
-                "t_on" => v1(d.t_on, Any),
-                "t_off" => v1(d.t_off, Any),
-                "bias" => v3(&d.bias, Any),
-                "amplitude" => v3(&d.amplitude, Any),
-                "omega" => v3(&d.omega, Any),
-                "phase" => v3(&d.phase, Any),
-                _ => {
-                    return Err(unknown(
-                        "[[disturbance]]",
-                        "t_on, t_off, bias, amplitude, omega, phase",
-                    ))
-                }
-            })
-        }
-        _ => Err(err(format!(
-            "unknown key path `{path}` (numeric keys are {SECTIONS})"
-        ))),
-    }
-}
-
 /// The `[uncertainty]` entries, in the order of the table (toml's `preserve_order`).
 pub fn parse(table: Option<&toml::Table>, run: &RunParams) -> Result<Vec<Param>, ScenarioError> {
     table
@@ -262,10 +100,10 @@ enum Form {
 
 const DISTS: &str = "uniform, normal, truncnormal, lognormal, loguniform";
 
-/// Validates one entry against the registry.
+/// Validates one entry against the scenario schema.
 pub fn parse_entry(path: &str, v: &Value, run: &RunParams) -> Result<Param, ScenarioError> {
     let key = entry_key(path);
-    let info = lookup(path, run)?;
+    let info = schema::lookup(path, run).map_err(|r| ScenarioError::new(&key, r))?;
     let t = v.as_table().ok_or_else(|| {
         ScenarioError::new(
             &key,
@@ -275,45 +113,7 @@ pub fn parse_entry(path: &str, v: &Value, run: &RunParams) -> Result<Param, Scen
             ),
         )
     })?;
-    let name = match t.get("dist") {
-        None => {
-            return Err(ScenarioError::new(
-                field_key(path, "dist"),
-                format!("required: the distribution ({DISTS})"),
-            ))
-        }
-        Some(Value::String(s)) => s.as_str(),
-        Some(other) => {
-            return Err(ScenarioError::new(
-                field_key(path, "dist"),
-                format!("expected a string ({DISTS}), got {}", kind(other)),
-            ))
-        }
-    };
-    let fields: &[&str] = match name {
-        "uniform" => &["low", "high", "rel"],
-        "normal" => &["mean", "sd"],
-        "truncnormal" => &["mean", "sd", "low", "high"],
-        "lognormal" => &["mu", "sigma"],
-        "loguniform" => &["low", "high"],
-        other => {
-            return Err(ScenarioError::new(
-                field_key(path, "dist"),
-                format!("unknown distribution `{other}` (expected one of {DISTS})"),
-            ))
-        }
-    };
-    for k in t.keys() {
-        if k != "dist" && k != "shared" && !fields.contains(&k.as_str()) {
-            return Err(ScenarioError::new(
-                field_key(path, k),
-                format!(
-                    "unknown field for a {name} distribution (expected {}, and optionally shared)",
-                    fields.join(", ")
-                ),
-            ));
-        }
-    }
+    let entry = Entry::new(path, t)?;
     let shared = match t.get("shared") {
         None => false,
         Some(Value::Boolean(b)) => *b,
@@ -324,8 +124,72 @@ pub fn parse_entry(path: &str, v: &Value, run: &RunParams) -> Result<Param, Scen
             ))
         }
     };
-    let num = |f: &str| -> Result<Option<f64>, ScenarioError> {
-        let Some(v) = t.get(f) else {
+    let form = entry.form()?;
+    check_support(path, &form, info.support)?;
+    param(path, &form, &info, shared)
+}
+
+/// The fields of one entry, with its distribution's name and the fields that name takes.
+struct Entry<'a> {
+    path: &'a str,
+    t: &'a toml::Table,
+    name: &'a str,
+    fields: &'static [&'static str],
+}
+
+impl<'a> Entry<'a> {
+    /// Reads `dist` and refuses fields the distribution does not take.
+    fn new(path: &'a str, t: &'a toml::Table) -> Result<Entry<'a>, ScenarioError> {
+        let name = match t.get("dist") {
+            None => {
+                return Err(ScenarioError::new(
+                    field_key(path, "dist"),
+                    format!("required: the distribution ({DISTS})"),
+                ))
+            }
+            Some(Value::String(s)) => s.as_str(),
+            Some(other) => {
+                return Err(ScenarioError::new(
+                    field_key(path, "dist"),
+                    format!("expected a string ({DISTS}), got {}", kind(other)),
+                ))
+            }
+        };
+        let fields: &'static [&'static str] = match name {
+            "uniform" => &["low", "high", "rel"],
+            "normal" => &["mean", "sd"],
+            "truncnormal" => &["mean", "sd", "low", "high"],
+            "lognormal" => &["mu", "sigma"],
+            "loguniform" => &["low", "high"],
+            other => {
+                return Err(ScenarioError::new(
+                    field_key(path, "dist"),
+                    format!("unknown distribution `{other}` (expected one of {DISTS})"),
+                ))
+            }
+        };
+        for k in t.keys() {
+            if k != "dist" && k != "shared" && !fields.contains(&k.as_str()) {
+                return Err(ScenarioError::new(
+                    field_key(path, k),
+                    format!(
+                        "unknown field for a {name} distribution (expected {}, and optionally shared)",
+                        fields.join(", ")
+                    ),
+                ));
+            }
+        }
+        Ok(Entry {
+            path,
+            t,
+            name,
+            fields,
+        })
+    }
+
+    /// An optional finite number.
+    fn num(&self, f: &str) -> Result<Option<f64>, ScenarioError> {
+        let Some(v) = self.t.get(f) else {
             return Ok(None);
         };
         let x = match v {
@@ -333,132 +197,142 @@ pub fn parse_entry(path: &str, v: &Value, run: &RunParams) -> Result<Param, Scen
             Value::Integer(i) => *i as f64,
             other => {
                 return Err(ScenarioError::new(
-                    field_key(path, f),
+                    field_key(self.path, f),
                     format!("expected a number, got {}", kind(other)),
                 ))
             }
         };
         if !x.is_finite() {
             return Err(ScenarioError::new(
-                field_key(path, f),
+                field_key(self.path, f),
                 format!("must be finite (got {x})"),
             ));
         }
         Ok(Some(x))
-    };
-    let req = |f: &str| -> Result<f64, ScenarioError> {
-        num(f)?.ok_or_else(|| {
+    }
+
+    /// A required finite number.
+    fn req(&self, f: &str) -> Result<f64, ScenarioError> {
+        self.num(f)?.ok_or_else(|| {
             ScenarioError::new(
-                field_key(path, f),
+                field_key(self.path, f),
                 format!(
-                    "required for a {name} distribution (which takes {})",
-                    fields.join(", ")
+                    "required for a {} distribution (which takes {})",
+                    self.name,
+                    self.fields.join(", ")
                 ),
             )
         })
-    };
-    let ordered = |low: f64, high: f64| -> Result<(), ScenarioError> {
+    }
+
+    fn ordered(&self, low: f64, high: f64) -> Result<(), ScenarioError> {
         if low < high {
             Ok(())
         } else {
             Err(ScenarioError::new(
-                field_key(path, "low"),
+                field_key(self.path, "low"),
                 format!("low must be below high (low = {low}, high = {high})"),
             ))
         }
-    };
-    let positive = |f: &str, x: f64| -> Result<(), ScenarioError> {
+    }
+
+    fn positive(&self, f: &str, x: f64) -> Result<(), ScenarioError> {
         if x > 0.0 {
             Ok(())
         } else {
             Err(ScenarioError::new(
-                field_key(path, f),
+                field_key(self.path, f),
                 format!("must be positive (got {x})"),
             ))
         }
-    };
+    }
 
-    let form = match name {
-        "uniform" => match (num("rel")?, num("low")?, num("high")?) {
-            (Some(rel), None, None) => {
-                if rel < 0.0 {
+    /// The distribution's parameters, each checked on its own.
+    fn form(&self) -> Result<Form, ScenarioError> {
+        Ok(match self.name {
+            "uniform" => match (self.num("rel")?, self.num("low")?, self.num("high")?) {
+                (Some(rel), None, None) => {
+                    if rel < 0.0 {
+                        return Err(ScenarioError::new(
+                            field_key(self.path, "rel"),
+                            format!("rel must be in [0, ∞) (got {rel})"),
+                        ));
+                    }
+                    Form::UniformRel { rel }
+                }
+                (Some(_), _, _) => {
                     return Err(ScenarioError::new(
-                        field_key(path, "rel"),
-                        format!("rel must be in [0, ∞) (got {rel})"),
+                        entry_key(self.path),
+                        "give either rel or low and high, not both",
+                    ))
+                }
+                (None, _, _) => {
+                    let (low, high) = (self.req("low")?, self.req("high")?);
+                    self.ordered(low, high)?;
+                    Form::Uniform { low, high }
+                }
+            },
+            "normal" => {
+                let (mean, sd) = (self.req("mean")?, self.req("sd")?);
+                self.positive("sd", sd)?;
+                Form::Normal { mean, sd }
+            }
+            "truncnormal" => {
+                let (mean, sd) = (self.req("mean")?, self.req("sd")?);
+                self.positive("sd", sd)?;
+                let low = self.num("low")?.unwrap_or(f64::NEG_INFINITY);
+                let high = self.num("high")?.unwrap_or(f64::INFINITY);
+                self.ordered(low, high)?;
+                Form::TruncNormal {
+                    mean,
+                    sd,
+                    low,
+                    high,
+                }
+            }
+            "lognormal" => {
+                let (mu, sigma) = (self.req("mu")?, self.req("sigma")?);
+                self.positive("sigma", sigma)?;
+                Form::LogNormal { mu, sigma }
+            }
+            _ => {
+                let (low, high) = (self.req("low")?, self.req("high")?);
+                if low <= 0.0 {
+                    return Err(ScenarioError::new(
+                        field_key(self.path, "low"),
+                        format!("a loguniform needs low > 0 (got {low})"),
                     ));
                 }
-                Form::UniformRel { rel }
+                self.ordered(low, high)?;
+                Form::LogUniform { low, high }
             }
-            (Some(_), _, _) => {
-                return Err(ScenarioError::new(
-                    &key,
-                    "give either rel or low and high, not both",
-                ))
-            }
-            (None, _, _) => {
-                let (low, high) = (req("low")?, req("high")?);
-                ordered(low, high)?;
-                Form::Uniform { low, high }
-            }
-        },
-        "normal" => {
-            let (mean, sd) = (req("mean")?, req("sd")?);
-            positive("sd", sd)?;
-            Form::Normal { mean, sd }
-        }
-        "truncnormal" => {
-            let (mean, sd) = (req("mean")?, req("sd")?);
-            positive("sd", sd)?;
-            let low = num("low")?.unwrap_or(f64::NEG_INFINITY);
-            let high = num("high")?.unwrap_or(f64::INFINITY);
-            ordered(low, high)?;
-            Form::TruncNormal {
-                mean,
-                sd,
-                low,
-                high,
-            }
-        }
-        "lognormal" => {
-            let (mu, sigma) = (req("mu")?, req("sigma")?);
-            positive("sigma", sigma)?;
-            Form::LogNormal { mu, sigma }
-        }
-        _ => {
-            let (low, high) = (req("low")?, req("high")?);
-            if low <= 0.0 {
-                return Err(ScenarioError::new(
-                    field_key(path, "low"),
-                    format!("a loguniform needs low > 0 (got {low})"),
-                ));
-            }
-            ordered(low, high)?;
-            Form::LogUniform { low, high }
-        }
-    };
+        })
+    }
+}
 
-    check_support(path, &form, info.support)?;
-
-    // One draw per entry, or one for all.
+/// The randomised key: one draw per entry, or one for all when `shared`.
+fn param(path: &str, form: &Form, info: &NumericKey, shared: bool) -> Result<Param, ScenarioError> {
     let draws = if shared { 1 } else { info.width };
     let bases: Vec<f64> = if shared {
-        if matches!(form, Form::UniformRel { .. }) && info.base.iter().any(|b| *b != info.base[0]) {
+        if matches!(form, Form::UniformRel { .. })
+            && info.values.iter().any(|b| *b != info.values[0])
+        {
             return Err(ScenarioError::new(
                 field_key(path, "shared"),
                 format!(
                     "a shared rel draw needs one base value, but the scenario's entries differ ({:?}): give low and high, or drop shared",
-                    info.base
+                    info.values
                 ),
             ));
         }
-        vec![info.base[0]]
+        vec![info.values[0]]
     } else {
-        info.base.clone()
+        info.values.clone()
     };
-    let mut dists = Vec::with_capacity(draws);
-    for base in bases {
-        dists.push(resolve(path, &form, base)?);
-    }
+    let dists = bases
+        .into_iter()
+        .map(|base| resolve(path, form, base))
+        .collect::<Result<Vec<_>, _>>()?;
     let columns = if draws == 1 {
         vec![path.to_string()]
     } else {
@@ -473,20 +347,13 @@ pub fn parse_entry(path: &str, v: &Value, run: &RunParams) -> Result<Param, Scen
     })
 }
 
-fn sign_word(s: Support) -> &'static str {
-    match s {
-        Support::Positive => "positive",
-        _ => "non-negative",
-    }
-}
-
 /// Refuses a distribution that can leave the quantity's admissible range (never clamp).
 fn check_support(path: &str, form: &Form, support: Support) -> Result<(), ScenarioError> {
     if support == Support::Any {
         return Ok(());
     }
     let pos = support == Support::Positive;
-    let must = sign_word(support);
+    let must = support.word();
     let below = |x: f64| if pos { x <= 0.0 } else { x < 0.0 };
     let reach = if pos { "zero or below" } else { "below zero" };
     match *form {

@@ -144,20 +144,37 @@ pub fn write_figures(dir: &Path, rows: &[TraceRow], title: &str) -> io::Result<V
         return Ok(Vec::new());
     }
     let t_end = rows.last().map(|r| r.t).unwrap_or(1.0).max(1e-9);
-    let mut written = Vec::new();
+    let written = vec![
+        dir.join("fig1_tracking.png"),
+        dir.join("fig2_networks.png"),
+        dir.join("fig3_weights.png"),
+    ];
+    fig1_tracking(&written[0], rows, title, t_end)?;
+    fig2_networks(&written[1], rows, title, t_end)?;
+    fig3_weights(&written[2], rows, title, t_end)?;
+    Ok(written)
+}
 
-    // Fig. 1: q_i with q_d,i, and e_i.
-    let p1 = dir.join("fig1_tracking.png");
-    {
-        let root = BitMapBackend::new(&p1, (1500, 1150)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        let root = root
-            .titled(
-                &format!("Fig. 1 — tracking results and errors ({title})"),
-                (FONT, 26),
-            )
-            .map_err(err)?;
-        let cells = root.split_evenly((3, 2));
+/// A white figure of `size` pixels with a title, split into `grid` (rows, columns) panels,
+/// each drawn by `draw` from its cells.
+fn figure(
+    path: &Path,
+    size: (u32, u32),
+    title: &str,
+    grid: (usize, usize),
+    draw: impl FnOnce(&[DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>]) -> io::Result<()>,
+) -> io::Result<()> {
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let root = root.titled(title, (FONT, 26)).map_err(err)?;
+    draw(&root.split_evenly(grid))?;
+    root.present().map_err(err)
+}
+
+/// Fig. 1: q_i with q_d,i, and e_i.
+fn fig1_tracking(path: &Path, rows: &[TraceRow], title: &str, t_end: f64) -> io::Result<()> {
+    let heading = format!("Fig. 1 — tracking results and errors ({title})");
+    figure(path, (1500, 1150), &heading, (3, 2), |cells| {
         for j in 0..3 {
             let track = [
                 Series {
@@ -194,22 +211,14 @@ pub fn write_figures(dir: &Path, rows: &[TraceRow], title: &str) -> io::Result<V
                 &e,
             )?;
         }
-        root.present().map_err(err)?;
-    }
-    written.push(p1);
+        Ok(())
+    })
+}
 
-    // Fig. 2: network outputs and ĝ.
-    let p2 = dir.join("fig2_networks.png");
-    {
-        let root = BitMapBackend::new(&p2, (1500, 1000)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        let root = root
-            .titled(
-                &format!("Fig. 2 — SRWNN outputs and ĝ ({title})"),
-                (FONT, 26),
-            )
-            .map_err(err)?;
-        let cells = root.split_evenly((2, 2));
+/// Fig. 2: network outputs and ĝ.
+fn fig2_networks(path: &Path, rows: &[TraceRow], title: &str, t_end: f64) -> io::Result<()> {
+    let heading = format!("Fig. 2 — SRWNN outputs and ĝ ({title})");
+    figure(path, (1500, 1000), &heading, (2, 2), |cells| {
         panel(
             &cells[0],
             "(a) SRWNN1: estimate of Ξr (robot dynamics)",
@@ -237,23 +246,14 @@ pub fn write_figures(dir: &Path, rows: &[TraceRow], title: &str) -> io::Result<V
             "ĝ (H)",
             t_end,
             &per_joint(rows, "ĝ", |r| r.g_hat),
-        )?;
-        root.present().map_err(err)?;
-    }
-    written.push(p2);
+        )
+    })
+}
 
-    // Fig. 3: weight norms.
-    let p3 = dir.join("fig3_weights.png");
-    {
-        let root = BitMapBackend::new(&p3, (1500, 520)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        let root = root
-            .titled(
-                &format!("Fig. 3 — L2 norms of the SRWNN weights ({title})"),
-                (FONT, 26),
-            )
-            .map_err(err)?;
-        let cells = root.split_evenly((1, 3));
+/// Fig. 3: weight norms.
+fn fig3_weights(path: &Path, rows: &[TraceRow], title: &str, t_end: f64) -> io::Result<()> {
+    let heading = format!("Fig. 3 — L2 norms of the SRWNN weights ({title})");
+    figure(path, (1500, 520), &heading, (1, 3), |cells| {
         panel(
             &cells[0],
             "(a) SRWNN1: ‖Ŵr‖",
@@ -274,9 +274,6 @@ pub fn write_figures(dir: &Path, rows: &[TraceRow], title: &str) -> io::Result<V
             "L2 norm",
             t_end,
             &per_joint(rows, "‖Ŵe‖", |r| r.we_norm),
-        )?;
-        root.present().map_err(err)?;
-    }
-    written.push(p3);
-    Ok(written)
+        )
+    })
 }

@@ -3,6 +3,7 @@
 
 use super::error::ScenarioError;
 use super::overrides;
+use super::schema::{self, Key, Missing, Support};
 use crate::model::params::*;
 use std::path::Path;
 use toml::Value;
@@ -85,184 +86,17 @@ pub fn from_table(root: toml::Table) -> Result<Scenario, ScenarioError> {
 }
 
 /// Parses and validates only the run parameters of a tree (used per sampled plant).
+///
+/// Each table is read key by key in the order of its [`schema`] declaration (unknown keys
+/// are then refused), and its values are checked against their admissible signs in the
+/// same order, before the checks that relate keys to one another.
 pub fn run_params(root: &toml::Table) -> Result<RunParams, ScenarioError> {
-    let mut sim = Section::get(root, "simulation")?;
-    let simulation = SimParams {
-        t_end: sim.req_num("t_end")?,
-        dt: sim.req_num("dt")?,
-        t_settle: sim.num("t_settle")?.unwrap_or(0.0),
-        disturbance_scale: sim.num("disturbance_scale")?.unwrap_or(1.0),
-    };
-    sim.finish()?;
-    positive("simulation.t_end", &[simulation.t_end])?;
-    positive("simulation.dt", &[simulation.dt])?;
-    non_negative("simulation.t_settle", &[simulation.t_settle])?;
-    non_negative(
-        "simulation.disturbance_scale",
-        &[simulation.disturbance_scale],
-    )?;
-    if simulation.dt > simulation.t_end {
-        return Err(ScenarioError::new(
-            "simulation.dt",
-            format!(
-                "must not exceed t_end ({} s > {} s)",
-                simulation.dt, simulation.t_end
-            ),
-        ));
-    }
-    if simulation.t_settle >= simulation.t_end {
-        return Err(ScenarioError::new(
-            "simulation.t_settle",
-            format!(
-                "must be below t_end ({} s ≥ {} s): the ultimate window would be empty",
-                simulation.t_settle, simulation.t_end
-            ),
-        ));
-    }
-    if simulation.n_steps() > (1 << 24) {
-        return Err(ScenarioError::new(
-            "simulation.dt",
-            format!("{} steps exceed the limit of 2^24", simulation.n_steps()),
-        ));
-    }
-
-    let mut nom = Section::get(root, "nominal")?;
-    let nominal = NominalParams {
-        arm: ArmParams {
-            mass: nom.req_vec("mass")?,
-            length: nom.req_vec("length")?,
-            inertia: nom.req_vec("inertia")?,
-            gravity: nom.num("gravity")?.unwrap_or(9.81),
-            friction: nom.vec("friction")?.unwrap_or([0.0; 3]),
-        },
-        drive: DriveParams {
-            km: nom.req_vec("km")?,
-            j: nom.req_vec("j")?,
-            b: nom.req_vec("b")?,
-            h: nom.req_vec("h")?,
-            r: nom.req_vec("r")?,
-            ke: nom.req_vec("ke")?,
-        },
-    };
-    nom.finish()?;
-    check_arm("nominal", &nominal.arm)?;
-    check_drive("nominal", &nominal.drive)?;
-
-    let mut act = Section::get(root, "actual")?;
-    let (na, nd) = (&nominal.arm, &nominal.drive);
-    let actual = ActualParams {
-        arm: ArmParams {
-            mass: act.vec("mass")?.unwrap_or(na.mass),
-            length: act.vec("length")?.unwrap_or(na.length),
-            inertia: act.vec("inertia")?.unwrap_or(na.inertia),
-            gravity: act.num("gravity")?.unwrap_or(na.gravity),
-            friction: act.vec("friction")?.unwrap_or(na.friction),
-        },
-        drive: DriveParams {
-            km: act.vec("km")?.unwrap_or(nd.km),
-            j: act.vec("j")?.unwrap_or(nd.j),
-            b: act.vec("b")?.unwrap_or(nd.b),
-            h: act.vec("h")?.unwrap_or(nd.h),
-            r: act.vec("r")?.unwrap_or(nd.r),
-            ke: act.vec("ke")?.unwrap_or(nd.ke),
-        },
-        l: act.vec("l")?.ok_or_else(|| {
-            ScenarioError::new(
-                "actual.l",
-                "required: the motor inductance L̄ (H) has no nominal value",
-            )
-        })?,
-    };
-    act.finish()?;
-    check_arm("actual", &actual.arm)?;
-    check_drive("actual", &actual.drive)?;
-    positive("actual.l", &actual.l)?;
-
-    let mut c = Section::get(root, "controller")?;
-    let controller = ControllerParams {
-        k: c.req_vec::<4>("k")?,
-        lambda: c.req_vec("lambda")?,
-        gamma: [
-            c.req_vec("gamma1")?,
-            c.req_vec("gamma2")?,
-            c.req_vec("gamma3")?,
-            c.req_vec("gamma4")?,
-        ],
-        sigma: c.req_vec::<4>("sigma")?,
-        tau: c.req_vec::<3>("tau")?,
-        g_hat0: c.vec("g_hat0")?.unwrap_or([0.0; 3]),
-    };
-    c.finish()?;
-    positive("controller.k", &controller.k)?;
-    positive("controller.lambda", &controller.lambda)?;
-    for (n, g) in controller.gamma.iter().enumerate() {
-        non_negative(&format!("controller.gamma{}", n + 1), g)?;
-    }
-    non_negative("controller.sigma", &controller.sigma)?;
-    positive("controller.tau", &controller.tau)?;
-    finite("controller.g_hat0", &controller.g_hat0)?;
-
-    let mut r = Section::get(root, "reference")?;
-    let reference = ReferenceParams {
-        amplitude: r.req_vec("amplitude")?,
-        omega: r.req_vec("omega")?,
-        phase: r.vec("phase")?.unwrap_or([0.0; 3]),
-    };
-    r.finish()?;
-    finite("reference.amplitude", &reference.amplitude)?;
-    finite("reference.omega", &reference.omega)?;
-    finite("reference.phase", &reference.phase)?;
-
-    let mut disturbances = Vec::new();
-    match root.get("disturbance") {
-        None => {}
-        Some(Value::Array(items)) => {
-            for (k, item) in items.iter().enumerate() {
-                let path = format!("disturbance.{k}");
-                let t = item.as_table().ok_or_else(|| {
-                    ScenarioError::new(&path, format!("expected a table, got {}", kind(item)))
-                })?;
-                let mut d = Section::new(path.clone(), Some(t));
-                let dist = Disturbance {
-                    t_on: d.req_num("t_on")?,
-                    t_off: d.req_num("t_off")?,
-                    bias: d.vec("bias")?.unwrap_or([0.0; 3]),
-                    amplitude: d.vec("amplitude")?.unwrap_or([0.0; 3]),
-                    omega: d.vec("omega")?.unwrap_or([0.0; 3]),
-                    phase: d.vec("phase")?.unwrap_or([0.0; 3]),
-                    target: d.targets("target")?,
-                };
-                d.finish()?;
-                finite(&format!("{path}.t_on"), &[dist.t_on])?;
-                finite(&format!("{path}.t_off"), &[dist.t_off])?;
-                if dist.t_off <= dist.t_on {
-                    return Err(ScenarioError::new(
-                        format!("{path}.t_off"),
-                        format!("must be after t_on ({} s ≤ {} s)", dist.t_off, dist.t_on),
-                    ));
-                }
-                for (key, v) in [
-                    ("bias", &dist.bias),
-                    ("amplitude", &dist.amplitude),
-                    ("omega", &dist.omega),
-                    ("phase", &dist.phase),
-                ] {
-                    finite(&format!("{path}.{key}"), v)?;
-                }
-                disturbances.push(dist);
-            }
-        }
-        Some(v) => {
-            return Err(ScenarioError::new(
-                "disturbance",
-                format!(
-                    "expected an array of tables ([[disturbance]]), got {}",
-                    kind(v)
-                ),
-            ))
-        }
-    }
-
+    let simulation = simulation(root)?;
+    let nominal = nominal(root)?;
+    let actual = actual(root, &nominal)?;
+    let controller = controller(root)?;
+    let reference = reference(root)?;
+    let disturbances = disturbances(root)?;
     Ok(RunParams {
         simulation,
         nominal,
@@ -273,27 +107,206 @@ pub fn run_params(root: &toml::Table) -> Result<RunParams, ScenarioError> {
     })
 }
 
-fn check_arm(sec: &str, a: &ArmParams) -> Result<(), ScenarioError> {
-    positive(&format!("{sec}.mass"), &a.mass)?;
-    positive(&format!("{sec}.length"), &a.length)?;
-    positive(&format!("{sec}.inertia"), &a.inertia)?;
-    non_negative(&format!("{sec}.gravity"), &[a.gravity])?;
-    non_negative(&format!("{sec}.friction"), &a.friction)
-}
-
-fn check_drive(sec: &str, d: &DriveParams) -> Result<(), ScenarioError> {
-    for (k, v) in [
-        ("km", &d.km),
-        ("j", &d.j),
-        ("b", &d.b),
-        ("h", &d.h),
-        ("r", &d.r),
-        ("ke", &d.ke),
-    ] {
-        positive(&format!("{sec}.{k}"), v)?;
+/// Reads `keys` of `sec` into `into`. An absent key is an error or takes its default, as the
+/// schema says, unless `keep_absent` (`[actual]`: an absent key keeps the nominal value).
+fn read_keys<T>(
+    sec: &mut Section,
+    keys: &[Key<T>],
+    into: &mut T,
+    keep_absent: bool,
+) -> Result<(), ScenarioError> {
+    for k in keys {
+        let given = if k.width == 1 {
+            sec.num(k.name)?.map(|x| vec![x])
+        } else {
+            sec.vec(k.name, k.width)?
+        };
+        let entries = (k.get_mut)(into);
+        match (given, k.missing) {
+            (Some(v), _) => entries.copy_from_slice(&v),
+            (None, _) if keep_absent => {}
+            (None, Missing::Default(x)) => entries.fill(x),
+            (None, Missing::Required) => {
+                return Err(ScenarioError::new(
+                    sec.key(k.name),
+                    "required key is missing",
+                ))
+            }
+            (None, Missing::RequiredBecause(why)) => {
+                return Err(ScenarioError::new(sec.key(k.name), why))
+            }
+        }
     }
     Ok(())
 }
+
+/// Checks every value of `keys` in `v` against its admissible sign; keys are `path.name`.
+fn check_keys<T>(path: &str, keys: &[Key<T>], v: &T) -> Result<(), ScenarioError> {
+    for k in keys {
+        check(&format!("{path}.{}", k.name), k.support, (k.get)(v))?;
+    }
+    Ok(())
+}
+
+fn simulation(root: &toml::Table) -> Result<SimParams, ScenarioError> {
+    let mut sec = Section::get(root, "simulation")?;
+    let mut s = SimParams {
+        t_end: 0.0,
+        dt: 0.0,
+        t_settle: 0.0,
+        disturbance_scale: 0.0,
+    };
+    read_keys(&mut sec, &schema::SIMULATION, &mut s, false)?;
+    sec.finish()?;
+    check_keys("simulation", &schema::SIMULATION, &s)?;
+    if s.dt > s.t_end {
+        return Err(ScenarioError::new(
+            "simulation.dt",
+            format!("must not exceed t_end ({} s > {} s)", s.dt, s.t_end),
+        ));
+    }
+    if s.t_settle >= s.t_end {
+        return Err(ScenarioError::new(
+            "simulation.t_settle",
+            format!(
+                "must be below t_end ({} s ≥ {} s): the ultimate window would be empty",
+                s.t_settle, s.t_end
+            ),
+        ));
+    }
+    if s.n_steps() > (1 << 24) {
+        return Err(ScenarioError::new(
+            "simulation.dt",
+            format!("{} steps exceed the limit of 2^24", s.n_steps()),
+        ));
+    }
+    Ok(s)
+}
+
+fn nominal(root: &toml::Table) -> Result<NominalParams, ScenarioError> {
+    let mut sec = Section::get(root, "nominal")?;
+    let mut n = NominalParams {
+        arm: ArmParams {
+            mass: [0.0; 3],
+            length: [0.0; 3],
+            inertia: [0.0; 3],
+            gravity: 0.0,
+            friction: [0.0; 3],
+        },
+        drive: DriveParams {
+            km: [0.0; 3],
+            j: [0.0; 3],
+            b: [0.0; 3],
+            h: [0.0; 3],
+            r: [0.0; 3],
+            ke: [0.0; 3],
+        },
+    };
+    read_keys(&mut sec, &schema::ARM, &mut n.arm, false)?;
+    read_keys(&mut sec, &schema::DRIVE, &mut n.drive, false)?;
+    sec.finish()?;
+    check_keys("nominal", &schema::ARM, &n.arm)?;
+    check_keys("nominal", &schema::DRIVE, &n.drive)?;
+    Ok(n)
+}
+
+fn actual(root: &toml::Table, nominal: &NominalParams) -> Result<ActualParams, ScenarioError> {
+    let mut sec = Section::get(root, "actual")?;
+    let mut a = ActualParams {
+        arm: nominal.arm.clone(),
+        drive: nominal.drive.clone(),
+        l: [0.0; 3],
+    };
+    read_keys(&mut sec, &schema::ARM, &mut a.arm, true)?;
+    read_keys(&mut sec, &schema::DRIVE, &mut a.drive, true)?;
+    read_keys(&mut sec, &schema::ACTUAL_ONLY, &mut a, false)?;
+    sec.finish()?;
+    check_keys("actual", &schema::ARM, &a.arm)?;
+    check_keys("actual", &schema::DRIVE, &a.drive)?;
+    check_keys("actual", &schema::ACTUAL_ONLY, &a)?;
+    Ok(a)
+}
+
+fn controller(root: &toml::Table) -> Result<ControllerParams, ScenarioError> {
+    let mut sec = Section::get(root, "controller")?;
+    let mut c = ControllerParams {
+        k: [0.0; 4],
+        lambda: [0.0; 3],
+        gamma: [[0.0; 3]; 4],
+        sigma: [0.0; 4],
+        tau: [0.0; 3],
+        g_hat0: [0.0; 3],
+    };
+    read_keys(&mut sec, &schema::CONTROLLER, &mut c, false)?;
+    sec.finish()?;
+    check_keys("controller", &schema::CONTROLLER, &c)?;
+    Ok(c)
+}
+
+fn reference(root: &toml::Table) -> Result<ReferenceParams, ScenarioError> {
+    let mut sec = Section::get(root, "reference")?;
+    let mut r = ReferenceParams {
+        amplitude: [0.0; 3],
+        omega: [0.0; 3],
+        phase: [0.0; 3],
+    };
+    read_keys(&mut sec, &schema::REFERENCE, &mut r, false)?;
+    sec.finish()?;
+    check_keys("reference", &schema::REFERENCE, &r)?;
+    Ok(r)
+}
+
+fn disturbances(root: &toml::Table) -> Result<Vec<Disturbance>, ScenarioError> {
+    let items = match root.get("disturbance") {
+        None => return Ok(Vec::new()),
+        Some(Value::Array(items)) => items,
+        Some(v) => {
+            return Err(ScenarioError::new(
+                "disturbance",
+                format!(
+                    "expected an array of tables ([[disturbance]]), got {}",
+                    kind(v)
+                ),
+            ))
+        }
+    };
+    let mut out = Vec::with_capacity(items.len());
+    for (k, item) in items.iter().enumerate() {
+        let path = format!("disturbance.{k}");
+        let t = item.as_table().ok_or_else(|| {
+            ScenarioError::new(&path, format!("expected a table, got {}", kind(item)))
+        })?;
+        let mut sec = Section::new(path.clone(), Some(t));
+        let mut d = Disturbance {
+            t_on: 0.0,
+            t_off: 0.0,
+            bias: [0.0; 3],
+            amplitude: [0.0; 3],
+            omega: [0.0; 3],
+            phase: [0.0; 3],
+            target: ALL_TARGETS,
+        };
+        read_keys(&mut sec, &schema::DISTURBANCE, &mut d, false)?;
+        d.target = sec.targets("target")?;
+        sec.finish()?;
+        check_keys(&path, &schema::DISTURBANCE, &d)?;
+        if d.t_off <= d.t_on {
+            return Err(ScenarioError::new(
+                format!("{path}.t_off"),
+                format!("must be after t_on ({} s ≤ {} s)", d.t_off, d.t_on),
+            ));
+        }
+        out.push(d);
+    }
+    Ok(out)
+}
+
+/// A disturbance applied to T_r, T_a and T_e alike.
+const ALL_TARGETS: Targets = Targets {
+    r: true,
+    a: true,
+    e: true,
+};
 
 fn describe(v: &[f64]) -> String {
     if v.len() == 1 {
@@ -303,35 +316,14 @@ fn describe(v: &[f64]) -> String {
     }
 }
 
-fn positive(key: &str, v: &[f64]) -> Result<(), ScenarioError> {
-    if v.iter().all(|x| x.is_finite() && *x > 0.0) {
+/// Checks that every entry of `v` is admissible under `support`.
+fn check(key: &str, support: Support, v: &[f64]) -> Result<(), ScenarioError> {
+    if v.iter().all(|x| support.admits(*x)) {
         Ok(())
     } else {
         Err(ScenarioError::new(
             key,
-            format!("must be positive (got {})", describe(v)),
-        ))
-    }
-}
-
-fn non_negative(key: &str, v: &[f64]) -> Result<(), ScenarioError> {
-    if v.iter().all(|x| x.is_finite() && *x >= 0.0) {
-        Ok(())
-    } else {
-        Err(ScenarioError::new(
-            key,
-            format!("must be non-negative (got {})", describe(v)),
-        ))
-    }
-}
-
-fn finite(key: &str, v: &[f64]) -> Result<(), ScenarioError> {
-    if v.iter().all(|x| x.is_finite()) {
-        Ok(())
-    } else {
-        Err(ScenarioError::new(
-            key,
-            format!("must be finite (got {})", describe(v)),
+            format!("must be {} (got {})", support.word(), describe(v)),
         ))
     }
 }
@@ -389,7 +381,8 @@ impl<'a> Section<'a> {
         }
     }
 
-    fn key(&self, k: &str) -> String {
+    /// The path of key `k` of this table.
+    pub fn key(&self, k: &str) -> String {
         format!("{}.{k}", self.path)
     }
 
@@ -404,56 +397,35 @@ impl<'a> Section<'a> {
         self.raw(k).map(|v| as_number(&key, v)).transpose()
     }
 
-    /// A required number.
-    pub fn req_num(&mut self, k: &'static str) -> Result<f64, ScenarioError> {
-        self.num(k)?
-            .ok_or_else(|| ScenarioError::new(self.key(k), "required key is missing"))
-    }
-
-    /// An optional vector of N numbers; a scalar means "the same for every entry".
-    pub fn vec<const N: usize>(
-        &mut self,
-        k: &'static str,
-    ) -> Result<Option<[f64; N]>, ScenarioError> {
+    /// An optional vector of `n` numbers; a scalar means "the same for every entry".
+    pub fn vec(&mut self, k: &'static str, n: usize) -> Result<Option<Vec<f64>>, ScenarioError> {
         let key = self.key(k);
         let Some(v) = self.raw(k) else {
             return Ok(None);
         };
         match v {
             Value::Array(a) => {
-                if a.len() != N {
+                if a.len() != n {
                     return Err(ScenarioError::new(
                         key,
-                        format!("expected {N} values (or one scalar), got {}", a.len()),
+                        format!("expected {n} values (or one scalar), got {}", a.len()),
                     ));
                 }
-                let mut out = [0.0; N];
-                for (i, x) in a.iter().enumerate() {
-                    out[i] = as_number(&format!("{key}[{i}]"), x)?;
-                }
-                Ok(Some(out))
+                a.iter()
+                    .enumerate()
+                    .map(|(i, x)| as_number(&format!("{key}[{i}]"), x))
+                    .collect::<Result<_, _>>()
+                    .map(Some)
             }
-            other => Ok(Some([as_number(&key, other)?; N])),
+            other => Ok(Some(vec![as_number(&key, other)?; n])),
         }
-    }
-
-    /// A required vector of N numbers.
-    pub fn req_vec<const N: usize>(&mut self, k: &'static str) -> Result<[f64; N], ScenarioError> {
-        self.vec(k)?
-            .ok_or_else(|| ScenarioError::new(self.key(k), "required key is missing"))
     }
 
     /// `target`: "all", or any of "r", "a", "e" (a string or an array of strings).
     fn targets(&mut self, k: &'static str) -> Result<Targets, ScenarioError> {
         let key = self.key(k);
         let names: Vec<String> = match self.raw(k) {
-            None => {
-                return Ok(Targets {
-                    r: true,
-                    a: true,
-                    e: true,
-                })
-            }
+            None => return Ok(ALL_TARGETS),
             Some(Value::String(s)) => vec![s.clone()],
             Some(Value::Array(a)) => a
                 .iter()
@@ -480,13 +452,7 @@ impl<'a> Section<'a> {
         };
         for n in names {
             match n.as_str() {
-                "all" => {
-                    t = Targets {
-                        r: true,
-                        a: true,
-                        e: true,
-                    }
-                }
+                "all" => t = ALL_TARGETS,
                 "r" => t.r = true,
                 "a" => t.a = true,
                 "e" => t.e = true,
@@ -516,5 +482,39 @@ impl<'a> Section<'a> {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::schema::*;
+
+    fn widths_match<T>(keys: &[Key<T>], v: &mut T) {
+        for k in keys {
+            assert_eq!((k.get)(v).len(), k.width, "{}", k.name);
+            assert_eq!((k.get_mut)(v).len(), k.width, "{}", k.name);
+        }
+    }
+
+    #[test]
+    fn schema_widths_are_the_fields_widths() {
+        let paper = include_str!("../../scenarios/paper.toml");
+        let mut run = load_str(paper, "paper", &[]).unwrap().run;
+        widths_match(&SIMULATION, &mut run.simulation);
+        widths_match(&ARM, &mut run.nominal.arm);
+        widths_match(&DRIVE, &mut run.nominal.drive);
+        widths_match(&ACTUAL_ONLY, &mut run.actual);
+        widths_match(&CONTROLLER, &mut run.controller);
+        widths_match(&REFERENCE, &mut run.reference);
+        widths_match(&DISTURBANCE, &mut run.disturbances[0]);
+        let m = lookup("actual.mass", &run).unwrap();
+        assert_eq!((m.width, m.values), (3, run.actual.arm.mass.to_vec()));
+        assert!(lookup("nominal.l", &run).unwrap_err().contains("[nominal]"));
+        assert_eq!(column_unit("actual.mass_2"), "kg");
+        assert_eq!(column_unit("disturbance.0.bias"), "N m or V");
+        assert_eq!(column_unit("controller.gamma1"), "");
+        assert_eq!(column_unit("simulation.disturbance_scale"), "");
+        assert_eq!(column_unit("controller.tau_3"), "s");
     }
 }

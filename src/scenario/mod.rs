@@ -1,9 +1,15 @@
 //! Scenario files (campaign.md): TOML in, validated [`RunParams`](crate::model::params::RunParams)
 //! out, with every error naming the key path and the reason.
+//!
+//! - [`schema`]: the numeric keys (path, width, sign, default, unit, getter), declared once.
+//! - [`load`]: reading and validating a file with the schema.
+//! - [`overrides`]: `--set key=value`.
+//! - [`error`]: [`ScenarioError`], why a scenario cannot be used.
 
 pub mod error;
 pub mod load;
 pub mod overrides;
+pub mod schema;
 
 pub use error::ScenarioError;
 pub use load::{load_file, load_str, Scenario};
