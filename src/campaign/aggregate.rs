@@ -25,6 +25,7 @@ use super::Campaign;
 use crate::metric::{column_names, Metric, MetricColumn};
 use crate::report::histplot::{self, HistogramPlot, ScatterPlot};
 use crate::report::html::{self, Figure, ReportData, RunInfo};
+use crate::report::number::fmt_value;
 use crate::report::output::Staged;
 use crate::report::summary::{ColumnStats, Headline, PassRate, SpecThreshold, Summary, WorstPlant};
 use crate::scenario::schema;
@@ -448,9 +449,9 @@ fn histogram_caption(s: &MetricSummary, n: usize, unit: &str) -> String {
         (Some(p50), Some(p95), Some(max)) => format!(
             "{} of {n} plants; median {}, p95 {}, max {} {unit}",
             s.count,
-            histplot::fmt_value(p50),
-            histplot::fmt_value(p95),
-            histplot::fmt_value(max)
+            fmt_value(p50),
+            fmt_value(p95),
+            fmt_value(max)
         ),
         _ => format!("no finite values among {n} plants"),
     }

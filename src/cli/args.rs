@@ -1,6 +1,7 @@
-//! Raw command-line flags (clap). Validation of their values happens in the commands,
-//! before any work starts.
+//! Raw command-line flags (clap). Clap checks the choices (`--backend`, `--precision`);
+//! validation of the other values happens in the commands, before any work starts.
 
+use crate::backend::Precision;
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
@@ -42,6 +43,33 @@ pub enum BackendKind {
     Gpu,
 }
 
+/// The precision of the CPU backend's integration.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum PrecisionArg {
+    /// IEEE single precision (as on the GPU).
+    F32,
+    /// IEEE double precision (the reference).
+    F64,
+}
+
+impl From<PrecisionArg> for Precision {
+    fn from(p: PrecisionArg) -> Precision {
+        match p {
+            PrecisionArg::F32 => Precision::F32,
+            PrecisionArg::F64 => Precision::F64,
+        }
+    }
+}
+
+impl From<Precision> for PrecisionArg {
+    fn from(p: Precision) -> PrecisionArg {
+        match p {
+            Precision::F32 => PrecisionArg::F32,
+            Precision::F64 => PrecisionArg::F64,
+        }
+    }
+}
+
 /// Flags shared by the commands that load a scenario.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ScenarioArgs {
@@ -59,8 +87,8 @@ pub struct BackendArgs {
     #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
     pub backend: BackendKind,
     /// Precision of the CPU backend (the GPU backend is f32).
-    #[arg(long)]
-    pub precision: Option<String>,
+    #[arg(long, value_enum)]
+    pub precision: Option<PrecisionArg>,
     /// GPU adapter to use (substring of its name, as listed in errors and manifests).
     #[arg(long)]
     pub adapter: Option<String>,
@@ -181,8 +209,8 @@ pub struct ReplayArgs {
     #[arg(long, value_enum)]
     pub backend: Option<BackendKind>,
     /// Precision of the CPU backend (default: the campaign's).
-    #[arg(long)]
-    pub precision: Option<String>,
+    #[arg(long, value_enum)]
+    pub precision: Option<PrecisionArg>,
     /// GPU adapter (substring of its name).
     #[arg(long)]
     pub adapter: Option<String>,

@@ -1,6 +1,7 @@
 //! The paper's figures from a trace: Fig. 1 (tracking of each joint and its error),
 //! Fig. 2 (each SRWNN's output and ĝ) and Fig. 3 (L2 norms of the weights), as PNG.
 
+use super::number::axis_tick;
 use crate::sim::run::TraceRow;
 use plotters::prelude::*;
 use std::io;
@@ -68,7 +69,7 @@ fn panel<DB: DrawingBackend>(
         .y_desc(y_desc)
         .label_style((FONT, 14))
         .axis_desc_style((FONT, 15))
-        .y_label_formatter(&|v| format_tick(*v, y0, y1))
+        .y_label_formatter(&|v| axis_tick(*v, y0, y1))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(err)?;
@@ -102,24 +103,6 @@ fn panel<DB: DrawingBackend>(
         .draw()
         .map_err(err)?;
     Ok(())
-}
-
-/// Tick labels for an axis spanning [lo, hi]: enough decimals to tell ticks apart
-/// (ticks are about a tenth of the span apart), scientific notation for very large or very
-/// small magnitudes, and 0 for values that are zero up to round-off.
-pub fn format_tick(v: f64, lo: f64, hi: f64) -> String {
-    let span = (hi - lo).abs().max(f64::MIN_POSITIVE);
-    let mag = lo.abs().max(hi.abs());
-    if v.abs() < 1e-9 * span {
-        return "0".into();
-    }
-    if !(1e-3..1e5).contains(&mag) {
-        let digits = ((mag / span).log10().ceil().max(0.0) as usize + 1).min(6);
-        return format!("{v:.digits$e}");
-    }
-    let step = span / 10.0;
-    let decimals = (-step.log10()).ceil().clamp(0.0, 8.0) as usize;
-    format!("{v:.decimals$}")
 }
 
 fn series_of(rows: &[TraceRow], f: impl Fn(&TraceRow) -> f64) -> Vec<(f64, f64)> {

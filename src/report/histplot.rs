@@ -15,6 +15,7 @@ use plotters::coord::ranged1d::{Ranged, ValueFormatter};
 use plotters::coord::types::{RangedCoordf64, RangedCoordu64};
 use plotters::prelude::*;
 
+use super::number::fmt_value;
 use crate::stats::Histogram;
 
 /// Width of every figure (px).
@@ -80,40 +81,6 @@ fn axis_title(quantity: &str, unit: &str) -> String {
         quantity.to_string()
     } else {
         format!("{quantity} ({unit})")
-    }
-}
-
-/// Tick label: at most four significant digits, trailing zeros trimmed, exponent form below
-/// 1e-3 and from 1e5 on.
-pub fn fmt_tick(v: f64) -> String {
-    if !v.is_finite() {
-        return format!("{v}");
-    }
-    let a = v.abs();
-    if a < 1e-12 {
-        return "0".to_string();
-    }
-    if !(1e-3..1e5).contains(&a) {
-        let s = format!("{v:.2e}");
-        // "1.50e-4" → "1.5e-4", "1.00e6" → "1e6"
-        let (mant, exp) = s.split_once('e').unwrap_or((&s, "0"));
-        let mant = trim_zeros(mant);
-        return format!("{mant}e{exp}");
-    }
-    let decimals = (3 - a.log10().floor() as i32).max(0) as usize;
-    trim_zeros(&format!("{v:.decimals$}")).to_string()
-}
-
-/// A value for legends and tables: four significant digits.
-pub fn fmt_value(v: f64) -> String {
-    fmt_tick(v)
-}
-
-fn trim_zeros(s: &str) -> &str {
-    if s.contains('.') {
-        s.trim_end_matches('0').trim_end_matches('.')
-    } else {
-        s
     }
 }
 
@@ -235,7 +202,7 @@ where
         .y_desc("plants per bin")
         .x_labels(10)
         .y_labels(8)
-        .x_label_formatter(&|v| fmt_tick(*v))
+        .x_label_formatter(&|v| fmt_value(*v))
         .y_label_formatter(&|v| format!("{v}"))
         .label_style((FONT, 15))
         .axis_desc_style((FONT, 17))
@@ -419,8 +386,8 @@ where
         .y_desc(y_title)
         .x_labels(10)
         .y_labels(8)
-        .x_label_formatter(&|v| fmt_tick(*v))
-        .y_label_formatter(&|v| fmt_tick(*v))
+        .x_label_formatter(&|v| fmt_value(*v))
+        .y_label_formatter(&|v| fmt_value(*v))
         .label_style((FONT, 15))
         .axis_desc_style((FONT, 17))
         .draw()?;
@@ -533,21 +500,5 @@ mod tests {
             write_scatter_png(&x, &values, &sp, &q).unwrap();
             assert!(is_png(&q), "{name} scatter");
         }
-    }
-
-    #[test]
-    fn tick_formatting() {
-        assert_eq!(fmt_tick(0.0), "0");
-        assert_eq!(fmt_tick(1e-17), "0");
-        assert_eq!(fmt_tick(0.05), "0.05");
-        assert_eq!(fmt_tick(0.0125), "0.0125");
-        assert_eq!(fmt_tick(1.0), "1");
-        assert_eq!(fmt_tick(12.5), "12.5");
-        assert_eq!(fmt_tick(1234.5678), "1235");
-        assert_eq!(fmt_tick(0.30000000000000004), "0.3");
-        assert_eq!(fmt_tick(1e-4), "1e-4");
-        assert_eq!(fmt_tick(1.5e-4), "1.5e-4");
-        assert_eq!(fmt_tick(2.0e6), "2e6");
-        assert_eq!(fmt_tick(-0.25), "-0.25");
     }
 }

@@ -15,7 +15,7 @@ use std::path::Path;
 
 use base64::Engine as _;
 
-use super::histplot::fmt_value;
+use super::number::fmt_value;
 use super::summary::{PassRate, Summary};
 use crate::stats::Sensitivity;
 

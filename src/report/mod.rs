@@ -4,6 +4,7 @@ pub mod figures;
 pub mod font;
 pub mod histplot;
 pub mod html;
+pub mod number;
 pub mod output;
 pub mod summary;
 pub mod trajectory;

@@ -14,6 +14,7 @@
 //!
 //! Sorting is done once with [`f64::total_cmp`]; all reductions are sequential.
 
+use super::normal::norm_quantile;
 use serde::{Deserialize, Serialize};
 
 /// z for a two-sided 95 % interval: Φ⁻¹(0.975).
@@ -130,8 +131,7 @@ fn neumaier_sum(it: impl Iterator<Item = f64>) -> f64 {
 /// trials, two-sided at `confidence` (e.g. 0.95). With p̂ = passes/n and z = Φ⁻¹((1+c)/2):
 /// (p̂ + z²/2n ± z·√(p̂(1−p̂)/n + z²/4n²)) / (1 + z²/n). For `n == 0` it is `(0, 1)`.
 ///
-/// z is exactly [`Z_95`] for `confidence == 0.95`; other levels use Acklam's rational
-/// approximation of Φ⁻¹ (relative error below 1.2e-9).
+/// z is exactly [`Z_95`] for `confidence == 0.95`, else [`norm_quantile`] (AS 241).
 pub fn wilson_interval(passes: u64, n: u64, confidence: f64) -> (f64, f64) {
     assert!(passes <= n, "wilson_interval: passes {passes} > n {n}");
     assert!(
@@ -144,7 +144,7 @@ pub fn wilson_interval(passes: u64, n: u64, confidence: f64) -> (f64, f64) {
     let z = if confidence == 0.95 {
         Z_95
     } else {
-        normal_quantile(0.5 + confidence / 2.0)
+        norm_quantile(0.5 + confidence / 2.0)
     };
     let nf = n as f64;
     let p = passes as f64 / nf;
@@ -163,54 +163,6 @@ pub fn wilson_interval(passes: u64, n: u64, confidence: f64) -> (f64, f64) {
         (center + half).min(1.0)
     };
     (lo, hi)
-}
-
-/// Φ⁻¹(p) for p ∈ (0, 1), Acklam's algorithm.
-fn normal_quantile(p: f64) -> f64 {
-    const A: [f64; 6] = [
-        -3.969683028665376e1,
-        2.209460984245205e2,
-        -2.759285104469687e2,
-        1.383_577_518_672_69e2,
-        -3.066479806614716e1,
-        2.506628277459239,
-    ];
-    const B: [f64; 5] = [
-        -5.447609879822406e1,
-        1.615858368580409e2,
-        -1.556989798598866e2,
-        6.680131188771972e1,
-        -1.328068155288572e1,
-    ];
-    const C: [f64; 6] = [
-        -7.784894002430293e-3,
-        -3.223964580411365e-1,
-        -2.400758277161838,
-        -2.549732539343734,
-        4.374664141464968,
-        2.938163982698783,
-    ];
-    const D: [f64; 4] = [
-        7.784695709041462e-3,
-        3.224671290700398e-1,
-        2.445134137142996,
-        3.754408661907416,
-    ];
-    const P_LOW: f64 = 0.02425;
-    if p < P_LOW {
-        let q = (-2.0 * p.ln()).sqrt();
-        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
-            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
-    } else if p <= 1.0 - P_LOW {
-        let q = p - 0.5;
-        let r = q * q;
-        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
-            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
-    } else {
-        let q = (-2.0 * (1.0 - p).ln()).sqrt();
-        -(((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
-            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
-    }
 }
 
 #[cfg(test)]
@@ -322,8 +274,8 @@ mod tests {
 
     #[test]
     fn normal_quantile_matches_constant() {
-        assert!(close(normal_quantile(0.975), Z_95, 1e-8));
-        assert!(close(normal_quantile(0.995), 2.5758293035489, 1e-8));
-        assert!(close(normal_quantile(0.5), 0.0, 1e-15));
+        assert!(close(norm_quantile(0.975), Z_95, 1e-8));
+        assert!(close(norm_quantile(0.995), 2.5758293035489, 1e-8));
+        assert!(close(norm_quantile(0.5), 0.0, 1e-15));
     }
 }

@@ -19,12 +19,7 @@ use crate::sim::run::RunOutput;
 /// Builds the backend a command asked for. `auto` takes a hardware GPU when there is one
 /// and the CPU otherwise (a CPU Vulkan device such as lavapipe is never chosen by `auto`).
 pub fn select_backend(a: &BackendArgs) -> Result<Box<dyn Backend>, CliError> {
-    let precision: Option<Precision> = a
-        .precision
-        .as_deref()
-        .map(str::parse)
-        .transpose()
-        .map_err(|e: String| CliError::BadInput(format!("--precision: {e}")))?;
+    let precision: Option<Precision> = a.precision.map(Precision::from);
     match a.backend {
         BackendKind::Cpu => Ok(Box::new(CpuBackend::new(
             precision.unwrap_or(Precision::F64),

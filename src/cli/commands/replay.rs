@@ -2,7 +2,7 @@
 //! figures, and check its metrics against the stored ones.
 
 use super::select_backend;
-use crate::backend::Backend;
+use crate::backend::{Backend, Precision};
 use crate::campaign::manifest::{self, Command, Manifest, ReplayRecord};
 use crate::campaign::table::{self, Row};
 use crate::campaign::Campaign;
@@ -127,10 +127,17 @@ fn replay_backend(a: &ReplayArgs, stored: &Manifest) -> Result<Box<dyn Backend>,
         None if stored.backend == "gpu" => BackendKind::Gpu,
         None => BackendKind::Cpu,
     };
-    let precision = a
-        .precision
-        .clone()
-        .or_else(|| (backend_kind == BackendKind::Cpu).then(|| stored.precision.clone()));
+    let precision = match (a.precision, backend_kind) {
+        (Some(p), _) => Some(p),
+        (None, BackendKind::Cpu) => Some(
+            stored
+                .precision
+                .parse::<Precision>()
+                .map_err(|e| CliError::BadInput(format!("the campaign's precision: {e}")))?
+                .into(),
+        ),
+        (None, _) => None,
+    };
     select_backend(&BackendArgs {
         backend: backend_kind,
         precision,
