@@ -1,10 +1,13 @@
 //! `edfj-mc simulate`: one plant with its full trajectory, metrics and the paper's figures.
 
-use super::{scenario_hash, select_backend};
+use super::select_backend;
+use crate::campaign::manifest::{self, Command, Manifest, SimulateRecord};
+use crate::campaign::{file_stem, scenario_hash, scenario_text};
 use crate::cli::args::SimulateArgs;
-use crate::cli::{io_err, CliError};
+use crate::cli::error::{io_err, CliError};
+use crate::metric::Metric;
 use crate::report::output::{check_writable, Staged};
-use crate::report::{figures, trajectory};
+use crate::report::trajectory;
 use crate::scenario::load_file;
 use std::time::Instant;
 
@@ -28,52 +31,27 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
     let wall = start.elapsed().as_secs_f64();
 
     let stage = Staged::new(&a.out).map_err(io_err(&a.out))?;
-    let path = stage.path("trajectory.csv");
-    trajectory::write_trajectory(&path, &out.trace).map_err(io_err(&path))?;
     let device = backend.device();
-    let path = stage.path("metrics.json");
-    trajectory::write_metrics(
-        &path,
-        &trajectory::MetricsFile {
-            metrics: &out.metrics,
-            backend: backend.name(),
-            precision: backend.precision().name(),
-            device: &device,
-        },
-    )
-    .map_err(io_err(&path))?;
-    let title = a
-        .scenario
-        .scenario
-        .file_stem()
-        .map(|s| s.to_string_lossy().to_string())
-        .unwrap_or_default();
-    let fig_dir = stage.path(".");
-    figures::write_figures(&fig_dir, &out.trace, &title).map_err(io_err(&fig_dir))?;
+    let title = file_stem(&a.scenario.scenario).unwrap_or_default();
+    super::write_traced_run(&stage, &out, backend.as_ref(), &device, &title)?;
     let path = stage.path("scenario.toml");
-    std::fs::write(&path, toml::to_string(&scn.source).unwrap_or_default())
-        .map_err(io_err(&path))?;
-    let manifest = serde_json::json!({
-        "tool": "edfj-mc",
-        "version": env!("CARGO_PKG_VERSION"),
-        "command": "simulate",
-        "scenario": a.scenario.scenario.display().to_string(),
-        "scenario_sha256": scenario_hash(&scn.source),
-        "overrides": a.scenario.sets,
-        "backend": backend.name(),
-        "precision": backend.precision().name(),
-        "device": device,
-        "dt": p.simulation.dt,
-        "steps": out.metrics.steps,
-        "trace_every": every,
-        "wall_time_s": wall,
-    });
-    let path = stage.path("manifest.json");
-    std::fs::write(
-        &path,
-        serde_json::to_string_pretty(&manifest).unwrap_or_default() + "\n",
-    )
-    .map_err(io_err(&path))?;
+    std::fs::write(&path, scenario_text(&scn.source)?).map_err(io_err(&path))?;
+    let manifest = Manifest::new(
+        &scenario_hash(&scn.source)?,
+        backend.name(),
+        backend.precision().name(),
+        &device,
+        Command::Simulate(SimulateRecord {
+            scenario: a.scenario.scenario.display().to_string(),
+            overrides: a.scenario.sets.clone(),
+            dt: p.simulation.dt,
+            steps: out.metrics.steps,
+            trace_every: every,
+            wall_time_s: wall,
+        }),
+    );
+    let path = stage.path(manifest::FILE);
+    manifest.write(&path).map_err(io_err(&path))?;
     let dir = stage.commit().map_err(io_err(&a.out))?;
 
     let m = &out.metrics;
@@ -87,11 +65,11 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
     if let Some(t) = m.t_diverged {
         println!("DIVERGED at t = {t} s");
     }
-    let fmt = |v: &[f64; 3]| format!("[{:.6e}, {:.6e}, {:.6e}]", v[0], v[1], v[2]);
-    println!("  e_ult (rad) {}", fmt(&m.e_ult));
-    println!("  e_rms (rad) {}", fmt(&m.e_rms));
-    println!("  u_max (V)   {}", fmt(&m.u_max));
-    println!("  i_max (A)   {}", fmt(&m.i_max));
+    for metric in [Metric::EUlt, Metric::ERms, Metric::UMax, Metric::IMax] {
+        let label = format!("{} ({})", metric.name(), metric.unit());
+        let v = metric.values(m).map(|x| format!("{x:.6e}"));
+        println!("  {label:<11} [{}]", v.join(", "));
+    }
     println!("wrote {}", dir.display());
     Ok(())
 }
