@@ -1,31 +1,15 @@
-// common.wgsl: bindings, per-plant accessors and numerics shared by every piece.
+// common.wgsl: bindings and numerics shared by both mappings.
 //
-// Pieces are concatenated in a fixed order after the generated header
-// (src/backend/gpu/kernel.rs): header, common, model, control, closed_loop.
-// Every layout constant (OFF_*, MEM_*, P_*, IP_*, ACC_*, ST_*, TR_*, WG_SIZE, ...) comes
-// from that header; none is written here by hand.
+// Pieces are concatenated in a fixed order (src/backend/gpu/kernel.rs): the generated
+// header, this file, the generated closed loop, the loop driver (single.wgsl or
+// lanes.wgsl). Every layout constant (OFF_*, MEM_*, P_*, IP_*, ACC_*, ST_*, TR_*, WG_SIZE,
+// ...) and the Dispatch struct come from that header; none is written here by hand.
 //
 // Storage is structure-of-arrays: component j of plant p is at [j * disp.n_plants + p],
 // so consecutive invocations touch consecutive words.
 
-struct Dispatch {
-    // Plants in this chunk (the stride of every per-plant buffer).
-    n_plants: u32,
-    // Samples (loop iterations) one dispatch advances each plant by.
-    steps_per_dispatch: u32,
-    // Trace every k-th sample (0: no trace).
-    trace_every: u32,
-    // Rows the trace buffer holds.
-    trace_rows: u32,
-    // Trip count of the canary loop (see closed_loop.wgsl main).
-    canary: u32,
-    pad0: u32,
-    pad1: u32,
-    pad2: u32,
-}
-
 @group(0) @binding(0) var<uniform> disp: Dispatch;
-// Per-plant f32 parameters (the flattened ClosedLoop<f32>), P_* offsets.
+// Per-plant f32 parameters: dt, then the coefficients (ClosedLoop::coeffs order).
 @group(0) @binding(1) var<storage, read> params: array<f32>;
 // Per-plant integer parameters, IP_* offsets.
 @group(0) @binding(2) var<storage, read> iparams: array<u32>;
@@ -40,30 +24,10 @@ struct Dispatch {
 // Decimated trace of plant 0, TRACE_ROW_LEN floats a row, TR_* offsets.
 @group(0) @binding(7) var<storage, read_write> trace_buf: array<f32>;
 
-// The plant this invocation integrates.
-var<private> plant: u32;
-
-fn prm(k: u32) -> f32 {
-    return params[k * disp.n_plants + plant];
-}
-
-fn prm3(k: u32) -> vec3<f32> {
-    return vec3<f32>(prm(k), prm(k + 1u), prm(k + 2u));
-}
-
-fn iprm(k: u32) -> u32 {
-    return iparams[k * disp.n_plants + plant];
-}
-
-// Finite test on the bits: WGSL lets implementations assume that no NaN or infinity
-// occurs, so comparisons cannot be trusted to detect them.
-fn is_finite_f32(v: f32) -> bool {
-    return (bitcast<u32>(v) & 0x7f800000u) != 0x7f800000u;
-}
-
 // sin and cos with a Cody-Waite reduction by pi/2 and the Cephes minimax polynomials on
 // [-pi/4, pi/4]. Vulkan bounds the builtins only in absolute terms on [-pi, pi]; these are
-// within about 2 ulp for the arguments of a run (|x| < 2^16 * pi/2).
+// within about 2 ulp for the arguments of a run (|x| < 2^16 * pi/2). The generated code
+// calls sincos once for the sin and the cos of one argument.
 const PIO2_1: f32 = 1.5703125;
 const PIO2_2: f32 = 4.837512969970703125e-4;
 const PIO2_3: f32 = 7.54978995489188216e-8;
@@ -82,32 +46,86 @@ fn sincos(x: f32) -> SinCos {
     let cp = 1.0 - 0.5 * z
         + z * z * (4.166664568298827e-2 + z * (-1.388731625493765e-3 + z * 2.443315711809948e-5));
     let q = i32(j) & 3;
-    var r: SinCos;
-    if q == 0 {
-        r = SinCos(sp, cp);
-    } else if q == 1 {
-        r = SinCos(cp, -sp);
-    } else if q == 2 {
-        r = SinCos(-sp, -cp);
-    } else {
-        r = SinCos(-cp, sp);
+    // Quadrant by selects (no branch): q = 0: (sp, cp), 1: (cp, -sp), 2: (-sp, -cp),
+    // 3: (-cp, sp).
+    let odd = (q & 1) == 1;
+    let s = select(sp, cp, odd);
+    let c = select(cp, sp, odd);
+    let s_neg = q >= 2;
+    let c_neg = q == 1 || q == 2;
+    return SinCos(select(s, -s, s_neg), select(c, -c, c_neg));
+}
+
+// Metric accumulators (MetricsAcc), in f32 with compensated (Kahan) sums of e^2.
+struct Acc {
+    e_max: vec3<f32>,
+    e_ult: vec3<f32>,
+    sum_sq: vec3<f32>,
+    comp: vec3<f32>,
+    u_max: vec3<f32>,
+    i_max: vec3<f32>,
+    t_div: f32,
+}
+
+fn acc3(k: u32, np: u32, plant: u32) -> vec3<f32> {
+    return vec3<f32>(acc_buf[k * np + plant], acc_buf[(k + 1u) * np + plant],
+        acc_buf[(k + 2u) * np + plant]);
+}
+
+fn store_acc3(k: u32, np: u32, plant: u32, v: vec3<f32>) {
+    acc_buf[k * np + plant] = v.x;
+    acc_buf[(k + 1u) * np + plant] = v.y;
+    acc_buf[(k + 2u) * np + plant] = v.z;
+}
+
+fn load_acc(np: u32, plant: u32) -> Acc {
+    return Acc(acc3(ACC_E_MAX, np, plant), acc3(ACC_E_ULT, np, plant),
+        acc3(ACC_SUM, np, plant), acc3(ACC_COMP, np, plant), acc3(ACC_U_MAX, np, plant),
+        acc3(ACC_I_MAX, np, plant), acc_buf[ACC_T_DIV * np + plant]);
+}
+
+fn store_acc(np: u32, plant: u32, a: Acc) {
+    store_acc3(ACC_E_MAX, np, plant, a.e_max);
+    store_acc3(ACC_E_ULT, np, plant, a.e_ult);
+    store_acc3(ACC_SUM, np, plant, a.sum_sq);
+    store_acc3(ACC_COMP, np, plant, a.comp);
+    store_acc3(ACC_U_MAX, np, plant, a.u_max);
+    store_acc3(ACC_I_MAX, np, plant, a.i_max);
+    acc_buf[ACC_T_DIV * np + plant] = a.t_div;
+}
+
+// MetricsAcc::sample at sample n: e = q - q_d, u and i.
+fn sample_metrics(a0: Acc, n: u32, n_settle: u32, e: vec3<f32>, u: vec3<f32>, i: vec3<f32>) -> Acc {
+    var a = a0;
+    let ae = abs(e);
+    a.e_max = max(a.e_max, ae);
+    a.u_max = max(a.u_max, abs(u));
+    a.i_max = max(a.i_max, abs(i));
+    if n >= n_settle {
+        a.e_ult = max(a.e_ult, ae);
+        let y = e * e - a.comp;
+        let s = a.sum_sq + y;
+        a.comp = (s - a.sum_sq) - y;
+        a.sum_sq = s;
+    }
+    return a;
+}
+
+// The trace row of sample n (disp.trace_rows when the sample is not traced): every
+// trace_every-th sample and the last.
+fn trace_row_of(n: u32, n_steps: u32) -> u32 {
+    var r = disp.trace_rows;
+    if disp.trace_every > 0u {
+        if n % disp.trace_every == 0u {
+            r = n / disp.trace_every;
+        } else if n == n_steps {
+            r = n / disp.trace_every + 1u;
+        }
     }
     return r;
 }
 
-fn sin_r(x: f32) -> f32 {
-    return sincos(x).s;
+// The flush of the CPU-device variant (Variant::flush): v, or 0 where |v| < FLUSH_BELOW.
+fn flush_tiny(v: f32) -> f32 {
+    return select(v, 0.0, abs(v) < FLUSH_BELOW);
 }
-
-fn cos_r(x: f32) -> f32 {
-    return sincos(x).c;
-}
-
-// Per-invocation working arrays: the state x, the RK4 stage state xs, the stage
-// derivative kstage and the weighted sum of the stages racc (which first holds k1), and the
-// SRWNN memories mu (held over a step).
-var<private> x: array<f32, STATE_LEN>;
-var<private> xs: array<f32, STATE_LEN>;
-var<private> kstage: array<f32, STATE_LEN>;
-var<private> racc: array<f32, STATE_LEN>;
-var<private> mu: array<f32, MEM_LEN>;

@@ -79,6 +79,15 @@ pub trait Real:
     /// when this is false; a symbolic type answers true (it emits the guarded work with
     /// [`Real::select`]).
     fn any(m: Self::Mask) -> bool;
+    /// Evaluates `f`, one named piece of the equations (`variant` tells apart instances of
+    /// different shape, such as the input count of a network; 0 for none). Numbers just
+    /// call `f`; the symbolic type of the GPU code generator records the piece so that it
+    /// becomes one named WGSL function.
+    #[inline(always)]
+    fn scope<R>(name: &'static str, variant: usize, f: impl FnOnce() -> R) -> R {
+        let _ = (name, variant);
+        f()
+    }
 }
 
 /// One plant's floating-point scalar: `f32` or `f64`, with what the run loop needs

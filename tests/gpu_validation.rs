@@ -276,6 +276,7 @@ fn random_plants_match_cpu_and_do_not_depend_on_dispatch_sizes() {
         max_chunk: 24,
         plant_steps_per_dispatch: usize::MAX,
         max_steps_per_dispatch: 7,
+        lanes: b.config().lanes,
     };
     let t = Instant::now();
     let g2 = b.run_chunk_with(&plants, &small).unwrap();

@@ -73,16 +73,104 @@ pub struct Virtuals<T> {
     pub v3: [T; 3],
 }
 
+/// The surfaces that drive the adaptation laws, per joint: s1 (of Ξ̂r), s3 (of Ξ̂a) and
+/// s4 (of Ξ̂e). Each is a function of the state and the reference only.
+#[derive(Clone, Copy, Debug)]
+pub struct Surfaces<T> {
+    /// s1 = x2 − q̇d + Λ(x1 − qd).
+    pub s1: [T; 3],
+    /// s3 = x4 − v2f.
+    pub s3: [T; 3],
+    /// s4 = x5 − v3f.
+    pub s4: [T; 3],
+}
+
+impl<T: Copy> Surfaces<T> {
+    /// The surface of network kind `kind` (0: Ξ̂r, 1: Ξ̂a, 2: Ξ̂e) of joint `joint`.
+    pub fn of(&self, kind: usize, joint: usize) -> T {
+        [self.s1, self.s3, self.s4][kind][joint]
+    }
+}
+
+/// The outputs of the nine networks.
+#[derive(Clone, Copy, Debug)]
+pub struct NetOuts<T> {
+    /// Ξ̂r per joint.
+    pub xi_r: [T; 3],
+    /// Ξ̂a per joint.
+    pub xi_a: [T; 3],
+    /// Ξ̂e per joint.
+    pub xi_e: [T; 3],
+}
+
+/// Number of networks: Ξ̂r, Ξ̂a, Ξ̂e for each joint.
+pub const N_NETS: usize = 3 * N_JOINTS;
+
+/// Where network `net` lives (memory order: Ξ̂r of joints 1..3, then Ξ̂a, then Ξ̂e).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Network {
+    /// 0: Ξ̂r, 1: Ξ̂a, 2: Ξ̂e.
+    pub kind: usize,
+    /// Joint (0..3).
+    pub joint: usize,
+    /// Inputs.
+    pub n_in: usize,
+    /// Offset of its weights in the state.
+    pub w_off: usize,
+    /// Offset of its memories in the memory vector.
+    pub mem_off: usize,
+}
+
+/// Network `net` of [`N_NETS`].
+pub const fn network(net: usize) -> Network {
+    let kind = net / N_JOINTS;
+    let joint = net % N_JOINTS;
+    let (n_in, w0, nw, m0) = match kind {
+        0 => (NR_IN, OFF_WR, NR_W, MEM_R),
+        1 => (NA_IN, OFF_WA, NA_W, MEM_A),
+        _ => (NE_IN, OFF_WE, NE_W, MEM_E),
+    };
+    Network {
+        kind,
+        joint,
+        n_in,
+        w_off: w0 + joint * nw,
+        mem_off: m0 + joint * n_in,
+    }
+}
+
+/// The state index of input `k` of a network of kind `kind`: x_r = [x1, x2, x3],
+/// x_a = [x1, x3, x4, x5], x_e = [x4, x5].
+pub const fn input_slot(kind: usize, k: usize) -> usize {
+    match kind {
+        0 => OFF_Q + k,
+        1 => {
+            if k < N_JOINTS {
+                OFF_Q + k
+            } else {
+                OFF_QM + k - N_JOINTS
+            }
+        }
+        _ => OFF_QMDOT + k,
+    }
+}
+
+/// Inputs of Ξ̂r: x_r = [x1, x2, x3].
+#[inline(always)]
+pub fn inputs_r<T: Real>(x: &[T; STATE_LEN]) -> [T; NR_IN] {
+    std::array::from_fn(|k| x[input_slot(0, k)])
+}
+
 /// Inputs of Ξ̂a: x_a = [x1, x3, x4, x5] (x3, x4, x5 are contiguous in the state).
 #[inline(always)]
 pub fn inputs_a<T: Real>(x: &[T; STATE_LEN]) -> [T; NA_IN] {
-    std::array::from_fn(|k| {
-        if k < N_JOINTS {
-            x[OFF_Q + k]
-        } else {
-            x[OFF_QM + k - N_JOINTS]
-        }
-    })
+    std::array::from_fn(|k| x[input_slot(1, k)])
+}
+
+/// Inputs of Ξ̂e: x_e = [x4, x5].
+#[inline(always)]
+pub fn inputs_e<T: Real>(x: &[T; STATE_LEN]) -> [T; NE_IN] {
+    std::array::from_fn(|k| x[input_slot(2, k)])
 }
 
 impl<T: Real> ControllerCoeffs<T> {
@@ -155,17 +243,23 @@ impl<T: Real> ControllerCoeffs<T> {
         s1: &[T; 3],
         xi_r: &[T; 3],
     ) -> [T; 3] {
-        let qd = [x[OFF_QDOT], x[OFF_QDOT + 1], x[OFF_QDOT + 2]];
-        let m = self.arm.mass_matrix(tr);
-        let c = self.arm.coriolis(tr, &qd);
-        let g = self.arm.gravity(tr);
-        let inner: [T; 3] = std::array::from_fn(|i| {
-            -self.k[0] * s1[i] - xi_r[i] + rf.qdd[i] - self.lambda[i] * (qd[i] - rf.qd[i])
-        });
-        let mi = m.mul(&inner);
-        std::array::from_fn(|i| {
-            self.inv_km[i]
-                * (self.km[i] * x[OFF_Q + i] + c[i] + g[i] + self.arm.friction[i] * qd[i] + mi[i])
+        T::scope("dsc_v1", 0, || {
+            let qd = [x[OFF_QDOT], x[OFF_QDOT + 1], x[OFF_QDOT + 2]];
+            let m = self.arm.mass_matrix(tr);
+            let c = self.arm.coriolis(tr, &qd);
+            let g = self.arm.gravity(tr);
+            let inner: [T; 3] = std::array::from_fn(|i| {
+                -self.k[0] * s1[i] - xi_r[i] + rf.qdd[i] - self.lambda[i] * (qd[i] - rf.qd[i])
+            });
+            let mi = m.mul(&inner);
+            std::array::from_fn(|i| {
+                self.inv_km[i]
+                    * (self.km[i] * x[OFF_Q + i]
+                        + c[i]
+                        + g[i]
+                        + self.arm.friction[i] * qd[i]
+                        + mi[i])
+            })
         })
     }
 
@@ -176,6 +270,126 @@ impl<T: Real> ControllerCoeffs<T> {
             * (self.km[i] * (x[OFF_QM + i] - x[OFF_Q + i])
                 + self.b[i] * x[OFF_QMDOT + i]
                 + self.j[i] * (-self.k[2] * s3 - xi_a + v2f_dot))
+    }
+
+    /// The surfaces s1, s3, s4 at state `x` and reference `rf`.
+    #[inline(always)]
+    pub fn surfaces(&self, x: &[T; STATE_LEN], rf: &RefSample<T>) -> Surfaces<T> {
+        T::scope("dsc_surfaces", 0, || Surfaces {
+            s1: std::array::from_fn(|i| {
+                x[OFF_QDOT + i] - rf.qd[i] + self.lambda[i] * (x[OFF_Q + i] - rf.q[i])
+            }),
+            s3: std::array::from_fn(|i| x[OFF_QMDOT + i] - x[OFF_V2F + i]),
+            s4: std::array::from_fn(|i| x[OFF_I + i] - x[OFF_V3F + i]),
+        })
+    }
+
+    /// The adaptation gain λ and the σ of network `net` (see [`network`]).
+    pub fn net_gains(&self, net: usize) -> (T, T) {
+        let nw = network(net);
+        (self.gamma[nw.kind][nw.joint], self.sigma[nw.kind])
+    }
+
+    /// The nine networks: their outputs, and their adaptation laws written into `dx`.
+    #[inline(always)]
+    pub fn networks(
+        &self,
+        x: &[T; STATE_LEN],
+        mu: &[T; MEM_LEN],
+        sf: &Surfaces<T>,
+        dx: &mut [T; STATE_LEN],
+    ) -> NetOuts<T> {
+        let xr = inputs_r(x);
+        let xa = inputs_a(x);
+        let xe = inputs_e(x);
+        let mut out = NetOuts {
+            xi_r: [T::zero(); 3],
+            xi_a: [T::zero(); 3],
+            xi_e: [T::zero(); 3],
+        };
+        for i in 0..3 {
+            let ow = OFF_WR + i * NR_W;
+            out.xi_r[i] = srwnn::output_adapt::<T, NR_IN>(
+                &x[ow..ow + NR_W],
+                &mu[MEM_R + i * NR_IN..MEM_R + (i + 1) * NR_IN],
+                &xr,
+                sf.s1[i],
+                self.gamma[0][i],
+                self.sigma[0],
+                &mut dx[ow..ow + NR_W],
+            );
+        }
+        for i in 0..3 {
+            let ow = OFF_WA + i * NA_W;
+            out.xi_a[i] = srwnn::output_adapt::<T, NA_IN>(
+                &x[ow..ow + NA_W],
+                &mu[MEM_A + i * NA_IN..MEM_A + (i + 1) * NA_IN],
+                &xa,
+                sf.s3[i],
+                self.gamma[1][i],
+                self.sigma[1],
+                &mut dx[ow..ow + NA_W],
+            );
+        }
+        for i in 0..3 {
+            let ow = OFF_WE + i * NE_W;
+            out.xi_e[i] = srwnn::output_adapt::<T, NE_IN>(
+                &x[ow..ow + NE_W],
+                &mu[MEM_E + i * NE_IN..MEM_E + (i + 1) * NE_IN],
+                &xe,
+                sf.s4[i],
+                self.gamma[2][i],
+                self.sigma[2],
+                &mut dx[ow..ow + NE_W],
+            );
+        }
+        out
+    }
+
+    /// The controller given the surfaces and the network outputs: v1, the filters, v3,
+    /// u and ĝ. Writes the derivatives of the filters and of ĝ into `dx`.
+    #[inline(always)]
+    pub fn finish(
+        &self,
+        tr: &ArmTrig<T>,
+        x: &[T; STATE_LEN],
+        rf: &RefSample<T>,
+        sf: &Surfaces<T>,
+        xi: &NetOuts<T>,
+        dx: &mut [T; STATE_LEN],
+    ) -> ControlOut<T> {
+        T::scope("dsc_finish", 0, || {
+            let mut out = ControlOut {
+                u: [T::zero(); 3],
+                xi_r: xi.xi_r,
+                xi_a: xi.xi_a,
+                xi_e: xi.xi_e,
+            };
+            let v1 = self.v1(tr, x, rf, &sf.s1, &xi.xi_r);
+            let mut v1f_dot = [T::zero(); 3];
+            let mut v2f_dot = [T::zero(); 3];
+            for i in 0..3 {
+                v1f_dot[i] = (v1[i] - x[OFF_V1F + i]) * self.inv_tau[0];
+                let s2 = x[OFF_QM + i] - x[OFF_V1F + i];
+                let v2 = -self.k[1] * s2 + v1f_dot[i];
+                v2f_dot[i] = (v2 - x[OFF_V2F + i]) * self.inv_tau[1];
+                dx[OFF_V1F + i] = v1f_dot[i];
+                dx[OFF_V2F + i] = v2f_dot[i];
+            }
+            for i in 0..3 {
+                let v3 = self.v3(i, x, sf.s3[i], xi.xi_a[i], v2f_dot[i]);
+                let v3f_dot = (v3 - x[OFF_V3F + i]) * self.inv_tau[2];
+                dx[OFF_V3F + i] = v3f_dot;
+                let s4 = sf.s4[i];
+                let g_hat = x[OFF_GHAT + i];
+                out.u[i] =
+                    -self.k[3] * s4 + self.r[i] * x[OFF_I + i] + self.ke[i] * x[OFF_QMDOT + i]
+                        - xi.xi_e[i]
+                        + g_hat * v3f_dot;
+                dx[OFF_GHAT + i] = self.gamma[3][i] * (-v3f_dot * s4 - self.sigma[3] * g_hat);
+            }
+            out
+        })
     }
 
     /// Evaluates the controller at state `x`, memories `mu`, reference `rf`. Writes the
@@ -190,78 +404,9 @@ impl<T: Real> ControllerCoeffs<T> {
         rf: &RefSample<T>,
         dx: &mut [T; STATE_LEN],
     ) -> ControlOut<T> {
-        let mut out = ControlOut {
-            u: [T::zero(); 3],
-            xi_r: [T::zero(); 3],
-            xi_a: [T::zero(); 3],
-            xi_e: [T::zero(); 3],
-        };
-        let xr: [T; NR_IN] = std::array::from_fn(|k| x[OFF_Q + k]); // [x1, x2, x3]
-        let xa = inputs_a(x);
-        let xe: [T; NE_IN] = std::array::from_fn(|k| x[OFF_QMDOT + k]); // [x4, x5]
-
-        let s1: [T; 3] = std::array::from_fn(|i| {
-            x[OFF_QDOT + i] - rf.qd[i] + self.lambda[i] * (x[OFF_Q + i] - rf.q[i])
-        });
-        for i in 0..3 {
-            let ow = OFF_WR + i * NR_W;
-            out.xi_r[i] = srwnn::output_adapt::<T, NR_IN>(
-                &x[ow..ow + NR_W],
-                &mu[MEM_R + i * NR_IN..MEM_R + (i + 1) * NR_IN],
-                &xr,
-                s1[i],
-                self.gamma[0][i],
-                self.sigma[0],
-                &mut dx[ow..ow + NR_W],
-            );
-        }
-        let v1 = self.v1(tr, x, rf, &s1, &out.xi_r);
-        let mut v1f_dot = [T::zero(); 3];
-        let mut v2f_dot = [T::zero(); 3];
-        for i in 0..3 {
-            v1f_dot[i] = (v1[i] - x[OFF_V1F + i]) * self.inv_tau[0];
-            let s2 = x[OFF_QM + i] - x[OFF_V1F + i];
-            let v2 = -self.k[1] * s2 + v1f_dot[i];
-            v2f_dot[i] = (v2 - x[OFF_V2F + i]) * self.inv_tau[1];
-            dx[OFF_V1F + i] = v1f_dot[i];
-            dx[OFF_V2F + i] = v2f_dot[i];
-        }
-        for i in 0..3 {
-            let s3 = x[OFF_QMDOT + i] - x[OFF_V2F + i];
-            let ow = OFF_WA + i * NA_W;
-            let xi_a = srwnn::output_adapt::<T, NA_IN>(
-                &x[ow..ow + NA_W],
-                &mu[MEM_A + i * NA_IN..MEM_A + (i + 1) * NA_IN],
-                &xa,
-                s3,
-                self.gamma[1][i],
-                self.sigma[1],
-                &mut dx[ow..ow + NA_W],
-            );
-            out.xi_a[i] = xi_a;
-            let v3 = self.v3(i, x, s3, xi_a, v2f_dot[i]);
-            let v3f_dot = (v3 - x[OFF_V3F + i]) * self.inv_tau[2];
-            dx[OFF_V3F + i] = v3f_dot;
-
-            let s4 = x[OFF_I + i] - x[OFF_V3F + i];
-            let ow = OFF_WE + i * NE_W;
-            let xi_e = srwnn::output_adapt::<T, NE_IN>(
-                &x[ow..ow + NE_W],
-                &mu[MEM_E + i * NE_IN..MEM_E + (i + 1) * NE_IN],
-                &xe,
-                s4,
-                self.gamma[2][i],
-                self.sigma[2],
-                &mut dx[ow..ow + NE_W],
-            );
-            out.xi_e[i] = xi_e;
-            let g_hat = x[OFF_GHAT + i];
-            out.u[i] = -self.k[3] * s4 + self.r[i] * x[OFF_I + i] + self.ke[i] * x[OFF_QMDOT + i]
-                - xi_e
-                + g_hat * v3f_dot;
-            dx[OFF_GHAT + i] = self.gamma[3][i] * (-v3f_dot * s4 - self.sigma[3] * g_hat);
-        }
-        out
+        let sf = self.surfaces(x, rf);
+        let xi = self.networks(x, mu, &sf, dx);
+        self.finish(tr, x, rf, &sf, &xi, dx)
     }
 
     /// Sets the filters of `x` to their inputs at t = 0, in order v1f, v2f, v3f
@@ -273,10 +418,8 @@ impl<T: Real> ControllerCoeffs<T> {
         mu: &[T; MEM_LEN],
         rf: &RefSample<T>,
     ) -> Virtuals<T> {
-        let xr: [T; NR_IN] = std::array::from_fn(|k| x[OFF_Q + k]);
-        let s1: [T; 3] = std::array::from_fn(|i| {
-            x[OFF_QDOT + i] - rf.qd[i] + self.lambda[i] * (x[OFF_Q + i] - rf.q[i])
-        });
+        let xr = inputs_r(x);
+        let s1 = self.surfaces(x, rf).s1;
         let xi_r: [T; 3] = std::array::from_fn(|i| {
             let ow = OFF_WR + i * NR_W;
             srwnn::output::<T, NR_IN>(&x[ow..ow + NR_W], &mu[MEM_R + i * NR_IN..], &xr)

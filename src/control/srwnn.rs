@@ -9,61 +9,135 @@
 //!
 //! Θ = ∂y/∂W with the memories μ held constant; the products P_k = Π_{l≠k} φ(z_l) are
 //! built from prefix and suffix products, never by dividing by φ_k.
+//!
+//! The per-slot pieces ([`slot_forward`], [`slot_theta`], [`adapt`], [`slot_memory`]) and
+//! [`combine`] are what [`output_theta`] composes in one thread; the GPU kernel that spreads
+//! a plant over several invocations distributes the same functions over them.
 
 use crate::layout::{w_a, w_d, w_m, w_out, w_theta};
 use crate::real::Real;
 
+/// The forward quantities of one input slot k of a network.
+#[derive(Clone, Copy, Debug)]
+pub struct SlotFwd<T> {
+    /// z_k = (u_k − m_k)/d_k.
+    pub z: T,
+    /// 1/d_k.
+    pub inv_d: T,
+    /// φ(z_k).
+    pub phi: T,
+    /// φ'(z_k).
+    pub dphi: T,
+    /// a_k x_k, the slot's term of the linear part.
+    pub ax: T,
+}
+
+/// One input slot: u = x + θμ, z = (u − m)/d (as a product with 1/d), φ(z), φ'(z), a·x.
+#[inline(always)]
+pub fn slot_forward<T: Real>(x: T, mu: T, a: T, m: T, d: T, theta: T) -> SlotFwd<T> {
+    T::scope("srwnn_slot_forward", 0, || {
+        let u = x + theta * mu;
+        let inv_d = T::one() / d;
+        let z = (u - m) * inv_d;
+        let e = (-T::c(0.5) * z * z).exp();
+        SlotFwd {
+            z,
+            inv_d,
+            phi: -z * e,
+            dphi: (z * z - T::one()) * e,
+            ax: a * x,
+        }
+    })
+}
+
+/// Θ of one slot given P_k = Π_{l≠k} φ(z_l): [∂y/∂a_k, ∂y/∂m_k, ∂y/∂d_k, ∂y/∂θ_k].
+#[inline(always)]
+pub fn slot_theta<T: Real>(x: T, mu: T, f: &SlotFwd<T>, p: T, wout: T) -> [T; 4] {
+    T::scope("srwnn_slot_theta", 0, || {
+        let g = wout * p * f.dphi * f.inv_d;
+        [x, -g, -g * f.z, g * mu]
+    })
+}
+
+/// The σ-modified adaptation law of one weight: Ẇ = λ (Θ s − σ W).
+#[inline(always)]
+pub fn adapt<T: Real>(theta: T, s: T, lambda: T, sigma: T, w: T) -> T {
+    lambda * (theta * s - sigma * w)
+}
+
+/// The network output from its slots, in slot order: (y = wΦ + Σ a_k x_k, Φ = Π φ_k).
+#[inline(always)]
+pub fn combine<T: Real>(phi: &[T], ax: &[T], wout: T) -> (T, T) {
+    T::scope("srwnn_combine", phi.len(), || {
+        let mut big_phi = T::one();
+        let mut lin = T::zero();
+        for (p, a) in phi.iter().zip(ax) {
+            big_phi *= *p;
+            lin += *a;
+        }
+        (wout * big_phi + lin, big_phi)
+    })
+}
+
+/// φ(z_k) of one slot with z = (x + θμ − m)/d as a quotient: the memory after a step, and
+/// the factor of [`output`].
+#[inline(always)]
+pub fn slot_memory<T: Real>(x: T, mu: T, m: T, d: T, theta: T) -> T {
+    T::scope("srwnn_slot_memory", 0, || {
+        let u = x + theta * mu;
+        let z = (u - m) / d;
+        -z * (-T::c(0.5) * z * z).exp()
+    })
+}
+
 /// Output of one network.
 #[inline(always)]
 pub fn output<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N]) -> T {
-    let mut phi_prod = T::one();
-    let mut lin = T::zero();
-    for k in 0..N {
-        let u = x[k] + w[w_theta(N, k)] * mu[k];
-        let z = (u - w[w_m(N, k)]) / w[w_d(N, k)];
-        phi_prod *= -z * (-T::c(0.5) * z * z).exp();
-        lin += w[w_a(N, k)] * x[k];
-    }
-    w[w_out(N)] * phi_prod + lin
+    T::scope("srwnn_output", N, || {
+        let mut phi_prod = T::one();
+        let mut lin = T::zero();
+        for k in 0..N {
+            phi_prod *= slot_memory(x[k], mu[k], w[w_m(N, k)], w[w_d(N, k)], w[w_theta(N, k)]);
+            lin += w[w_a(N, k)] * x[k];
+        }
+        w[w_out(N)] * phi_prod + lin
+    })
 }
 
 /// Output of one network and Θ = ∂y/∂W, written into `theta` (length 4N+1).
 #[inline(always)]
 pub fn output_theta<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N], theta: &mut [T]) -> T {
-    let mut z = [T::zero(); N];
-    let mut inv_d = [T::zero(); N];
-    let mut phi = [T::zero(); N];
-    let mut dphi = [T::zero(); N];
-    let mut lin = T::zero();
-    for k in 0..N {
-        let u = x[k] + w[w_theta(N, k)] * mu[k];
-        inv_d[k] = T::one() / w[w_d(N, k)];
-        let zk = (u - w[w_m(N, k)]) * inv_d[k];
-        let e = (-T::c(0.5) * zk * zk).exp();
-        z[k] = zk;
-        phi[k] = -zk * e;
-        dphi[k] = (zk * zk - T::one()) * e;
-        lin += w[w_a(N, k)] * x[k];
-    }
+    let f: [SlotFwd<T>; N] = std::array::from_fn(|k| {
+        slot_forward(
+            x[k],
+            mu[k],
+            w[w_a(N, k)],
+            w[w_m(N, k)],
+            w[w_d(N, k)],
+            w[w_theta(N, k)],
+        )
+    });
+    let phi: [T; N] = std::array::from_fn(|k| f[k].phi);
+    let ax: [T; N] = std::array::from_fn(|k| f[k].ax);
+    let wout = w[w_out(N)];
+    let (y, big_phi) = combine(&phi, &ax, wout);
     // P_k = prefix[k] · suffix[k+1], without division.
     let mut prefix = [T::one(); N];
     for k in 1..N {
         prefix[k] = prefix[k - 1] * phi[k - 1];
     }
-    let big_phi = prefix[N - 1] * phi[N - 1];
-    let wout = w[w_out(N)];
     let mut suffix = T::one();
     for k in (0..N).rev() {
         let p = prefix[k] * suffix;
-        let g = wout * p * dphi[k] * inv_d[k];
-        theta[w_a(N, k)] = x[k];
-        theta[w_m(N, k)] = -g;
-        theta[w_d(N, k)] = -g * z[k];
-        theta[w_theta(N, k)] = g * mu[k];
+        let [ta, tm, td, tt] = slot_theta(x[k], mu[k], &f[k], p, wout);
+        theta[w_a(N, k)] = ta;
+        theta[w_m(N, k)] = tm;
+        theta[w_d(N, k)] = td;
+        theta[w_theta(N, k)] = tt;
         suffix *= phi[k];
     }
     theta[w_out(N)] = big_phi;
-    wout * big_phi + lin
+    y
 }
 
 /// Output of one network, with the σ-modified adaptation law written into `dw`:
@@ -78,20 +152,20 @@ pub fn output_adapt<T: Real, const N: usize>(
     sigma: T,
     dw: &mut [T],
 ) -> T {
-    let y = output_theta::<T, N>(w, mu, x, dw);
-    for (d, &wj) in dw.iter_mut().zip(w.iter()) {
-        *d = lambda * (*d * s - sigma * wj);
-    }
-    y
+    T::scope("srwnn_output_adapt", N, || {
+        let y = output_theta::<T, N>(w, mu, x, dw);
+        for (d, &wj) in dw.iter_mut().zip(w.iter()) {
+            *d = adapt(*d, s, lambda, sigma, wj);
+        }
+        y
+    })
 }
 
 /// The memory update after a step: μ_k ← φ(z_k) at the new state, with the old μ inside u_k.
 #[inline(always)]
 pub fn update_memory<T: Real, const N: usize>(w: &[T], mu: &mut [T], x: &[T; N]) {
     for k in 0..N {
-        let u = x[k] + w[w_theta(N, k)] * mu[k];
-        let z = (u - w[w_m(N, k)]) / w[w_d(N, k)];
-        mu[k] = -z * (-T::c(0.5) * z * z).exp();
+        mu[k] = slot_memory(x[k], mu[k], w[w_m(N, k)], w[w_d(N, k)], w[w_theta(N, k)]);
     }
 }
 

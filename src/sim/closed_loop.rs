@@ -1,13 +1,15 @@
 //! The closed-loop right-hand side: reference, disturbances, controller and actual plant
 //! as one ODE over the 360-float state, with the SRWNN memories held as parameters.
 
-use crate::control::dsc::{ControlOut, ControllerCoeffs};
+use crate::control::dsc::{
+    inputs_a, inputs_e, inputs_r, ControlOut, ControllerCoeffs, NetOuts, Surfaces,
+};
 use crate::control::srwnn;
 use crate::layout::*;
 use crate::model::arm::ArmTrig;
 use crate::model::params::RunParams;
 use crate::model::plant::PlantCoeffs;
-use crate::model::signals::{disturbance_at, DisturbanceWindow, RefSample, Reference};
+use crate::model::signals::{disturbance_at, DistSample, DisturbanceWindow, RefSample, Reference};
 use crate::real::Real;
 
 /// One closed loop (controller + plant + signals) in precision `T`.
@@ -32,6 +34,19 @@ pub struct RhsOut<T> {
     pub ctrl: ControlOut<T>,
     /// The reference at that time.
     pub reference: RefSample<T>,
+}
+
+/// What [`ClosedLoop::rhs_pre`] computes.
+#[derive(Clone, Copy, Debug)]
+pub struct RhsPre<T> {
+    /// The reference at t.
+    pub reference: RefSample<T>,
+    /// The disturbances at t.
+    pub dist: DistSample<T>,
+    /// Trigonometric functions of q.
+    pub trig: ArmTrig<T>,
+    /// The surfaces s1, s3, s4.
+    pub surfaces: Surfaces<T>,
 }
 
 impl<T: Real> ClosedLoop<T> {
@@ -129,24 +144,56 @@ impl<T: Real> ClosedLoop<T> {
         mu: &[T; MEM_LEN],
         dx: &mut [T; STATE_LEN],
     ) -> RhsOut<T> {
-        let rf = self.reference.at(t);
-        let dist = disturbance_at(&self.disturbances, t);
-        let q = [x[OFF_Q], x[OFF_Q + 1], x[OFF_Q + 2]];
-        let tr = ArmTrig::new(&q);
-        let ctrl = self.ctrl.evaluate(&tr, x, mu, &rf, dx);
-        self.plant.derivatives(&tr, x, &ctrl.u, &dist, dx);
+        let pre = self.rhs_pre(t, x);
+        let xi = self.ctrl.networks(x, mu, &pre.surfaces, dx);
+        self.rhs_post(&pre, x, &xi, dx)
+    }
+
+    /// The part of [`ClosedLoop::rhs`] before the networks: the signals at `t`, the
+    /// trigonometric functions of q and the surfaces (none depends on a network weight).
+    #[inline(always)]
+    pub fn rhs_pre(&self, t: T, x: &[T; STATE_LEN]) -> RhsPre<T> {
+        T::scope("rhs_pre", 0, || {
+            let reference = self.reference.at(t);
+            let dist = disturbance_at(&self.disturbances, t);
+            let q = [x[OFF_Q], x[OFF_Q + 1], x[OFF_Q + 2]];
+            let trig = ArmTrig::new(&q);
+            let surfaces = self.ctrl.surfaces(x, &reference);
+            RhsPre {
+                reference,
+                dist,
+                trig,
+                surfaces,
+            }
+        })
+    }
+
+    /// The part of [`ClosedLoop::rhs`] after the networks: the rest of the controller and
+    /// the plant, given the network outputs `xi`.
+    #[inline(always)]
+    pub fn rhs_post(
+        &self,
+        pre: &RhsPre<T>,
+        x: &[T; STATE_LEN],
+        xi: &NetOuts<T>,
+        dx: &mut [T; STATE_LEN],
+    ) -> RhsOut<T> {
+        let ctrl = self
+            .ctrl
+            .finish(&pre.trig, x, &pre.reference, &pre.surfaces, xi, dx);
+        self.plant.derivatives(&pre.trig, x, &ctrl.u, &pre.dist, dx);
         RhsOut {
             ctrl,
-            reference: rf,
+            reference: pre.reference,
         }
     }
 
     /// The memory update after a step: μ ← φ(z) at the new state with the old μ inside.
     #[inline(always)]
     pub fn update_memory(&self, x: &[T; STATE_LEN], mu: &mut [T; MEM_LEN]) {
-        let xr: [T; NR_IN] = std::array::from_fn(|k| x[OFF_Q + k]);
-        let xa: [T; NA_IN] = crate::control::dsc::inputs_a(x);
-        let xe: [T; NE_IN] = std::array::from_fn(|k| x[OFF_QMDOT + k]);
+        let xr = inputs_r(x);
+        let xa = inputs_a(x);
+        let xe = inputs_e(x);
         for i in 0..N_JOINTS {
             let ow = OFF_WR + i * NR_W;
             srwnn::update_memory::<T, NR_IN>(

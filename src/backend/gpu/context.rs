@@ -72,20 +72,23 @@ impl GpuContext {
         let adapter = adapters.remove(0);
         let info = adapter.get_info();
         let al = adapter.limits();
-        let mut limits = wgpu::Limits::default();
-        limits.max_storage_buffers_per_shader_stage =
-            (super::kernel::BINDINGS as u32 - 1).max(limits.max_storage_buffers_per_shader_stage);
+        // The adapter's own limits (workgroup storage, invocations per workgroup, storage
+        // buffers per stage, …) rather than wgpu's portable defaults; only the binding and
+        // buffer sizes are capped (the chunk size follows from them).
+        let mut limits = al.clone();
         limits.max_storage_buffer_binding_size =
             al.max_storage_buffer_binding_size.min(MAX_BINDING);
         limits.max_buffer_size = al.max_buffer_size.min(MAX_BINDING);
-        limits.max_compute_workgroups_per_dimension = al.max_compute_workgroups_per_dimension;
-        if al.max_storage_buffers_per_shader_stage < limits.max_storage_buffers_per_shader_stage
+        let storage = super::kernel::BINDINGS as u32 - 3;
+        if al.max_storage_buffers_per_shader_stage < storage
+            || al.max_uniform_buffers_per_shader_stage < 2
             || al.max_compute_invocations_per_workgroup < super::kernel::WG_SIZE as u32
+            || al.max_compute_workgroup_size_x < super::kernel::WG_SIZE as u32
         {
             return Err(BackendError::NoAdapter(format!(
-                "{} lacks {} storage buffers per stage or {} invocations per workgroup; {NO_ADAPTER_HELP}",
+                "{} lacks {storage} storage and 2 uniform buffers per stage or {} invocations \
+                 per workgroup; {NO_ADAPTER_HELP}",
                 info.name,
-                super::kernel::BINDINGS - 1,
                 super::kernel::WG_SIZE
             )));
         }

@@ -1,108 +1,121 @@
-//! The WGSL kernel: its pieces (loaded with `include_str!`), the generated header that
-//! shares every layout constant with Rust, and the compute pipeline.
+//! The WGSL kernel: the generated header that shares every constant with Rust, the
+//! hand-written pieces in `shaders/` (loaded with `include_str!`), the code generated from
+//! the Rust closed loop ([`super::codegen`]), and the compute pipeline of each [`Variant`].
 //!
-//! The source is `wgsl_header()` followed by the pieces in [`SHADER_PIECES`] order. The
-//! header holds [`crate::layout::wgsl_header`], the packing constants of
-//! [`super::pack`], the workgroup size, the divergence bound and the SRWNN weight-offset
-//! functions, the latter generated from `layout::w_a` … `layout::w_out` (checked to be
-//! affine in `n` and `k`), so no number is copied into WGSL by hand.
+//! A kernel's source is, in order: [`wgsl_header`], `common.wgsl` (bindings, `sincos`),
+//! the generated functions, and the loop driver of the mapping (`single.wgsl` for one
+//! invocation per plant, `lanes.wgsl` for a plant spread over several). No number is copied
+//! into WGSL by hand.
 
-use super::pack::PACK_CONSTANTS;
-use crate::layout::{self, NA_IN, NE_IN, NR_IN};
+use super::codegen::{self, Variant};
+use super::pack::{param_len, DISPATCH_FIELDS, PACK_CONSTANTS};
+use crate::layout;
+use crate::sim::closed_loop::ClosedLoop;
 use crate::sim::metrics::DIVERGENCE_BOUND;
 
-/// Invocations per workgroup (one plant each).
+/// Invocations per workgroup (plants per workgroup × lanes per plant).
 pub const WG_SIZE: usize = 64;
 
-/// Bindings of the kernel's bind group, in binding order.
-pub const BINDINGS: usize = 8;
+/// Bindings of the kernel's bind group, in binding order (the last, the slot table, only
+/// in the lanes mapping).
+pub const BINDINGS: usize = 9;
 
-/// The shader pieces, in concatenation order, as (file name, source).
-pub const SHADER_PIECES: &[(&str, &str)] = &[
-    ("common.wgsl", include_str!("../../../shaders/common.wgsl")),
-    ("model.wgsl", include_str!("../../../shaders/model.wgsl")),
-    (
-        "control.wgsl",
-        include_str!("../../../shaders/control.wgsl"),
-    ),
-    (
-        "closed_loop.wgsl",
-        include_str!("../../../shaders/closed_loop.wgsl"),
-    ),
-];
+/// Bindings used by the mapping with `lanes` invocations per plant.
+pub fn bindings(lanes: usize) -> usize {
+    if lanes == 1 {
+        BINDINGS - 1
+    } else {
+        BINDINGS
+    }
+}
+
+/// `shaders/common.wgsl`.
+pub const COMMON: &str = include_str!("../../../shaders/common.wgsl");
+/// `shaders/single.wgsl`: the driver of the one-invocation-per-plant mapping.
+pub const SINGLE: &str = include_str!("../../../shaders/single.wgsl");
+/// `shaders/lanes.wgsl`: the driver of the mapping with several invocations per plant.
+pub const LANES: &str = include_str!("../../../shaders/lanes.wgsl");
 
 /// Entry point of the kernel.
 pub const ENTRY_POINT: &str = "main";
 
-/// Emits `fn name(n: u32, k: u32) -> u32 { return A * n + B + k; }` for a layout
-/// function, after checking that it is that affine map on every network size.
-fn offset_fn(name: &str, f: fn(usize, usize) -> usize) -> String {
-    let b = f(0, 0);
-    let a = f(1, 0) - b;
-    for n in [NR_IN, NA_IN, NE_IN] {
-        for k in 0..n {
-            assert_eq!(
-                f(n, k),
-                a * n + b + k,
-                "layout::{name} is not affine; update kernel::offset_fn"
-            );
-        }
-    }
-    format!("fn {name}(n: u32, k: u32) -> u32 {{\n    return {a}u * n + {b}u + k;\n}}\n")
-}
-
-/// The generated header: every constant and layout function the pieces use.
-pub fn wgsl_header() -> String {
+/// The generated header: every constant the pieces use.
+pub fn wgsl_header(v: Variant) -> String {
     let mut s = layout::wgsl_header();
     s.push_str("// Generated from src/backend/gpu/pack.rs and kernel.rs: do not edit.\n");
     for (name, value) in PACK_CONSTANTS {
         s.push_str(&format!("const {name}: u32 = {value}u;\n"));
     }
     s.push_str(&format!("const WG_SIZE: u32 = {WG_SIZE}u;\n"));
+    s.push_str(&format!("const LANES: u32 = {}u;\n", v.lanes));
+    s.push_str(&format!("const N_DIST: u32 = {}u;\n", v.n_dist));
     s.push_str(&format!(
-        "const SRWNN_MAX_IN: u32 = {}u;\n",
-        NR_IN.max(NA_IN).max(NE_IN)
+        "const N_COEFFS: u32 = {}u;\n",
+        ClosedLoop::<f32>::n_coeffs(v.n_dist)
     ));
     s.push_str(&format!(
-        "const DIVERGENCE_BOUND: f32 = {:?};\n",
-        DIVERGENCE_BOUND as f32
+        "const PARAM_LEN: u32 = {}u;\n",
+        param_len(v.n_dist)
     ));
-    s.push_str(&offset_fn("w_a", layout::w_a));
-    s.push_str(&offset_fn("w_m", layout::w_m));
-    s.push_str(&offset_fn("w_d", layout::w_d));
-    s.push_str(&offset_fn("w_theta", layout::w_theta));
-    let out0 = layout::w_out(0);
-    let out1 = layout::w_out(1) - out0;
-    for n in [NR_IN, NA_IN, NE_IN] {
-        assert_eq!(
-            layout::w_out(n),
-            out1 * n + out0,
-            "layout::w_out is not affine"
-        );
+    s.push_str(&format!("const TRACED: bool = {};\n", v.traced));
+    s.push_str(&format!(
+        "const FLUSH_BELOW: f32 = {};\n",
+        codegen::emit::f32_lit(codegen::FLUSH_BELOW)
+    ));
+    s.push_str(&format!(
+        "const DIVERGENCE_BOUND: f32 = {};\n",
+        codegen::emit::f32_lit(DIVERGENCE_BOUND as f32)
+    ));
+    s.push_str("\n// The dispatch uniform (pack::DispatchUniform).\nstruct Dispatch {\n");
+    for f in DISPATCH_FIELDS {
+        s.push_str(&format!("    {f}: u32,\n"));
     }
-    s.push_str(&format!(
-        "fn w_out(n: u32) -> u32 {{\n    return {out1}u * n + {out0}u;\n}}\n"
-    ));
+    s.push_str("}\n");
+    s.push_str(&codegen::lanes::header(v));
     s
 }
 
-/// The full kernel source: the header, then every piece.
-pub fn shader_source() -> String {
-    shader_source_upto(SHADER_PIECES.len())
+/// The pieces of variant `v`'s source, in order, as (name, source).
+pub fn shader_pieces(v: Variant) -> Vec<(&'static str, String)> {
+    let (gen, driver) = if v.lanes == 1 {
+        (codegen::single::generate(v), SINGLE)
+    } else {
+        (codegen::lanes::generate(v), LANES)
+    };
+    vec![
+        ("header (generated)", wgsl_header(v)),
+        ("common.wgsl", COMMON.to_string()),
+        ("closed loop (generated)", gen),
+        (
+            if v.lanes == 1 {
+                "single.wgsl"
+            } else {
+                "lanes.wgsl"
+            },
+            driver.to_string(),
+        ),
+    ]
 }
 
-/// The header followed by the first `pieces` pieces (for validating them in order).
-pub fn shader_source_upto(pieces: usize) -> String {
-    let mut s = wgsl_header();
-    for (name, src) in &SHADER_PIECES[..pieces] {
+/// The full source of variant `v`.
+pub fn shader_source(v: Variant) -> String {
+    shader_source_upto(v, 4)
+}
+
+/// The first `pieces` pieces of variant `v` (for validating them in order).
+pub fn shader_source_upto(v: Variant, pieces: usize) -> String {
+    let mut s = String::new();
+    for (name, src) in shader_pieces(v).into_iter().take(pieces) {
         s.push_str(&format!("\n// ---- {name} ----\n"));
-        s.push_str(src);
+        s.push_str(&src);
     }
     s
 }
 
-/// The compute pipeline and its bind group layout.
+/// The compute pipeline of one variant and its bind group layout.
 pub struct Kernel {
+    /// The variant.
+    pub variant: Variant,
     /// The pipeline.
     pub pipeline: wgpu::ComputePipeline,
     /// Layout of group 0.
@@ -110,11 +123,18 @@ pub struct Kernel {
 }
 
 impl Kernel {
-    /// Compiles the kernel on `device`.
-    pub fn new(device: &wgpu::Device) -> Self {
+    /// Compiles variant `v` on `device` (drivers may compile lazily, at the first dispatch).
+    pub fn new(device: &wgpu::Device, v: Variant) -> Self {
+        let label = format!(
+            "edfj closed loop (lanes {}, {} windows{}{})",
+            v.lanes,
+            v.n_dist,
+            if v.traced { ", traced" } else { "" },
+            if v.flush { ", flushed" } else { "" }
+        );
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("edfj closed loop"),
-            source: wgpu::ShaderSource::Wgsl(shader_source().into()),
+            label: Some(&label),
+            source: wgpu::ShaderSource::Wgsl(shader_source(v).into()),
         });
         let entry = |binding: u32, ty: wgpu::BufferBindingType| wgpu::BindGroupLayoutEntry {
             binding,
@@ -128,32 +148,40 @@ impl Kernel {
         };
         let ro = wgpu::BufferBindingType::Storage { read_only: true };
         let rw = wgpu::BufferBindingType::Storage { read_only: false };
+        let mut entries = vec![
+            entry(0, wgpu::BufferBindingType::Uniform),
+            entry(1, ro),
+            entry(2, ro),
+            entry(3, rw),
+            entry(4, rw),
+            entry(5, rw),
+            entry(6, rw),
+            entry(7, rw),
+        ];
+        if v.lanes > 1 {
+            entries.push(entry(8, wgpu::BufferBindingType::Uniform));
+        }
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("edfj closed loop"),
-            entries: &[
-                entry(0, wgpu::BufferBindingType::Uniform),
-                entry(1, ro),
-                entry(2, ro),
-                entry(3, rw),
-                entry(4, rw),
-                entry(5, rw),
-                entry(6, rw),
-                entry(7, rw),
-            ],
+            label: Some(&label),
+            entries: &entries,
         });
         let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("edfj closed loop"),
+            label: Some(&label),
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
         let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("edfj closed loop"),
+            label: Some(&label),
             layout: Some(&pl),
             module: &module,
             entry_point: Some(ENTRY_POINT),
             compilation_options: Default::default(),
             cache: None,
         });
-        Self { pipeline, layout }
+        Self {
+            variant: v,
+            pipeline,
+            layout,
+        }
     }
 }

@@ -1,0 +1,4 @@
+// lanes.wgsl: placeholder.
+@compute @workgroup_size(WG_SIZE)
+fn main() {
+}

@@ -1,0 +1,279 @@
+//! The `N = 1` mapping: one invocation integrates one plant, which lives in
+//! function-scope arrays indexed by literals only (so a compiler keeps it in registers).
+//!
+//! Generated here, from the Rust closed loop: `rhs` ([`ClosedLoop::rhs`]),
+//! `update_memory`, `initial_state`, the RK4 combinations of [`crate::sim::rk4`], the
+//! divergence test, the loads and stores of the per-plant buffers and the trace writer.
+//! The loop driver is `shaders/single.wgsl`.
+
+use super::emit::{Module, OutGroup, RootFn};
+use super::sym::{self, Sym};
+use super::{coeff_names, flushed_slot, load_fn, mem_name, state_name, store_fn, Variant};
+use crate::layout::*;
+use crate::real::Real;
+use crate::sim::closed_loop::ClosedLoop;
+use crate::sim::rk4;
+use std::fmt::Write;
+
+/// An output group of `values` with element comments from `name`.
+pub fn group(field: &str, values: &[Sym], name: Option<fn(usize) -> String>) -> OutGroup {
+    OutGroup {
+        field: field.into(),
+        values: values.to_vec(),
+        scalar: false,
+        names: name.map(|f| Box::new(f) as Box<dyn Fn(usize) -> String>),
+    }
+}
+
+fn dx_name(j: usize) -> String {
+    format!("d/dt {}", state_name(j))
+}
+
+/// Symbolic coefficients read from `c[i]`.
+pub fn coeff_inputs(n_dist: usize, expr: impl Fn(usize) -> String) -> Vec<Sym> {
+    coeff_names(n_dist)
+        .into_iter()
+        .enumerate()
+        .map(|(i, n)| Sym::input(expr(i), n))
+        .collect()
+}
+
+/// Symbolic state read from `xs[j]` (the network weights through `flush_tiny` when
+/// `flush`).
+pub fn state_inputs(var: &str, flush: bool) -> [Sym; STATE_LEN] {
+    std::array::from_fn(|j| {
+        Sym::input_with(
+            format!("{var}[{j}u]"),
+            state_name(j),
+            flush && flushed_slot(j),
+        )
+    })
+}
+
+/// Symbolic memories read from `mu[j]` (through `flush_tiny` when `flush`).
+pub fn mem_inputs(var: &str, flush: bool) -> [Sym; MEM_LEN] {
+    std::array::from_fn(|j| Sym::input_with(format!("{var}[{j}u]"), mem_name(j), flush))
+}
+
+fn emit_rhs(m: &mut Module, n_dist: usize, flush: bool) {
+    let (t, (dx, out)) = sym::trace(|| {
+        let c = coeff_inputs(n_dist, |i| format!("c[{i}u]"));
+        let cl = ClosedLoop::<Sym>::from_coeffs(n_dist, &c);
+        let tt = Sym::input("t", "t");
+        let x = state_inputs("xs", flush);
+        let mu = mem_inputs("mu", flush);
+        let mut dx = [Sym::zero(); STATE_LEN];
+        let out = cl.rhs(tt, &x, &mu, &mut dx);
+        (dx, out)
+    });
+    m.root(
+        &t,
+        RootFn {
+            name: "rhs",
+            params: "t: f32, xs: State, mu: Mem, c: Coeffs",
+            out_struct: "RhsResult",
+            outputs: vec![
+                group("dx", &dx, Some(dx_name)),
+                group("u", &out.ctrl.u, None),
+                group("xi_r", &out.ctrl.xi_r, None),
+                group("xi_a", &out.ctrl.xi_a, None),
+                group("xi_e", &out.ctrl.xi_e, None),
+                group("ref_q", &out.reference.q, None),
+            ],
+            doc: "ClosedLoop::rhs: dx = f(t, xs; mu), with u, the network outputs and q_d.",
+            named_inputs: true,
+        },
+    );
+}
+
+fn emit_update_memory(m: &mut Module, flush: bool) {
+    let (t, mu) = sym::trace(|| {
+        let cl = ClosedLoop::<Sym>::zeroed(0);
+        let x = state_inputs("x", flush);
+        let mut mu = mem_inputs("mu", flush);
+        cl.update_memory(&x, &mut mu);
+        mu
+    });
+    m.root(
+        &t,
+        RootFn {
+            name: "update_memory",
+            params: "x: State, mu: Mem",
+            out_struct: "MemResult",
+            outputs: vec![group("mu", &mu, Some(mem_name))],
+            doc: "ClosedLoop::update_memory: mu <- phi(z) at the new state, the old mu inside.",
+            named_inputs: true,
+        },
+    );
+}
+
+fn emit_initial_state(m: &mut Module, n_dist: usize) {
+    let (t, x) = sym::trace(|| {
+        let c = coeff_inputs(n_dist, |i| format!("c[{i}u]"));
+        let cl = ClosedLoop::<Sym>::from_coeffs(n_dist, &c);
+        let (x, mu) = cl.initial_state();
+        let zero = Sym::zero();
+        assert!(mu.iter().all(|&v| v == zero), "initial memories are zero");
+        x
+    });
+    m.root(
+        &t,
+        RootFn {
+            name: "initial_state",
+            params: "c: Coeffs",
+            out_struct: "InitResult",
+            outputs: vec![group("x", &x, Some(state_name))],
+            doc: "ClosedLoop::initial_state (the memories start at 0).",
+            named_inputs: true,
+        },
+    );
+}
+
+/// The three RK4 combinations of `rk4.rs`, component by component.
+pub fn emit_rk4(m: &mut Module) {
+    let arr = |var: &str| -> [Sym; STATE_LEN] {
+        std::array::from_fn(|j| Sym::input(format!("{var}[{j}u]"), format!("{var}{j}")))
+    };
+    let (t, v) = sym::trace(|| {
+        let (x, k) = (arr("x"), arr("k"));
+        let c = Sym::input("c", "c");
+        let v: [Sym; STATE_LEN] = std::array::from_fn(|j| rk4::stage_input(x[j], c, k[j]));
+        v
+    });
+    m.root(
+        &t,
+        RootFn {
+            name: "rk4_stage_input",
+            params: "x: State, c: f32, k: State",
+            out_struct: "StageResult",
+            outputs: vec![group("v", &v, None)],
+            doc: "rk4::stage_input per component: x + c k.",
+            named_inputs: false,
+        },
+    );
+    let (t, v) = sym::trace(|| {
+        let (acc, k) = (arr("acc"), arr("k"));
+        let v: [Sym; STATE_LEN] = std::array::from_fn(|j| rk4::accumulate(acc[j], k[j]));
+        v
+    });
+    m.root(
+        &t,
+        RootFn {
+            name: "rk4_accumulate",
+            params: "acc: State, k: State",
+            out_struct: "AccumulateResult",
+            outputs: vec![group("v", &v, None)],
+            doc: "rk4::accumulate per component: acc + 2 k.",
+            named_inputs: false,
+        },
+    );
+    let (t, v) = sym::trace(|| {
+        let (x, acc, k) = (arr("x"), arr("acc"), arr("k"));
+        let sixth = Sym::input("sixth", "sixth");
+        let v: [Sym; STATE_LEN] = std::array::from_fn(|j| rk4::combine(x[j], sixth, acc[j], k[j]));
+        v
+    });
+    m.root(
+        &t,
+        RootFn {
+            name: "rk4_combine",
+            params: "x: State, sixth: f32, acc: State, k: State",
+            out_struct: "CombineResult",
+            outputs: vec![group("v", &v, None)],
+            doc: "rk4::combine per component: x + h/6 (acc + k4).",
+            named_inputs: false,
+        },
+    );
+}
+
+/// `is_diverged` of `run.rs`: plant and filter states finite and within the bound, every
+/// other state and memory finite. Finiteness is read from the exponent bits (WGSL lets
+/// compilers assume finite arithmetic).
+pub fn divergence_fn() -> String {
+    let mut s = String::from(
+        "// run.rs is_diverged: |x| <= DIVERGENCE_BOUND for the plant and filter states, finite\n\
+         // elsewhere and in mu. e collects the exponent bits: all ones means inf or NaN.\n\
+         fn is_diverged(x: State, mu: Mem) -> bool {\n    var e = 0u;\n    var big = false;\n",
+    );
+    for j in 0..STATE_LEN {
+        let _ = writeln!(s, "    e = max(e, bitcast<u32>(x[{j}u]) & 0x7f800000u);");
+        if j < OFF_WR {
+            let _ = writeln!(s, "    big = big || abs(x[{j}u]) > DIVERGENCE_BOUND;");
+        }
+    }
+    for j in 0..MEM_LEN {
+        let _ = writeln!(s, "    e = max(e, bitcast<u32>(mu[{j}u]) & 0x7f800000u);");
+    }
+    s.push_str("    return big || e == 0x7f800000u;\n}\n\n");
+    s
+}
+
+/// The trace writer: row `r` of the trace buffer (empty in the untraced variant, so that
+/// the untraced kernel touches no storage buffer inside its step loop).
+fn trace_fn(traced: bool) -> String {
+    let mut s = String::from(
+        "// One trace row: t, the state, u, the network outputs and q_d (TR_* offsets).\n\
+         fn write_trace_row(r: u32, t: f32, x: State, o: RhsResult) {\n",
+    );
+    if traced {
+        s.push_str("    let b = r * TRACE_ROW_LEN;\n    trace_buf[b + TR_T] = t;\n");
+        for j in 0..STATE_LEN {
+            let _ = writeln!(s, "    trace_buf[b + TR_X + {j}u] = x[{j}u];");
+        }
+        for (f, c) in [
+            ("u", "TR_U"),
+            ("xi_r", "TR_XI_R"),
+            ("xi_a", "TR_XI_A"),
+            ("xi_e", "TR_XI_E"),
+            ("ref_q", "TR_QD"),
+        ] {
+            for i in 0..N_JOINTS {
+                let _ = writeln!(s, "    trace_buf[b + {c} + {i}u] = o.{f}[{i}u];");
+            }
+        }
+    } else {
+        s.push_str("    // Untraced variant: nothing.\n");
+    }
+    s.push_str("}\n\n");
+    s
+}
+
+/// Everything the `N = 1` driver needs, for variant `v`.
+pub fn generate(v: Variant) -> String {
+    let nc = ClosedLoop::<f32>::n_coeffs(v.n_dist);
+    let mut s = format!(
+        "alias State = array<f32, {STATE_LEN}>;\nalias Mem = array<f32, {MEM_LEN}>;\n\
+         alias Coeffs = array<f32, {nc}>;\n\n"
+    );
+    let mut m = Module::default();
+    emit_rhs(&mut m, v.n_dist, v.flush);
+    emit_update_memory(&mut m, v.flush);
+    emit_initial_state(&mut m, v.n_dist);
+    emit_rk4(&mut m);
+    s.push_str(&m.finish());
+    s.push_str(&divergence_fn());
+    s.push_str(&trace_fn(v.traced));
+    s.push_str(&load_fn(
+        "load_coeffs",
+        "params",
+        crate::backend::gpu::pack::P_COEFFS,
+        nc,
+        "The plant's coefficients (ClosedLoop::coeffs order), read once per dispatch.",
+    ));
+    s.push_str(&load_fn(
+        "load_state",
+        "state_buf",
+        0,
+        STATE_LEN,
+        "The state.",
+    ));
+    s.push_str(&load_fn("load_mem", "mem_buf", 0, MEM_LEN, "The memories."));
+    s.push_str(&store_fn(
+        "store_state",
+        "state_buf",
+        STATE_LEN,
+        "The state.",
+    ));
+    s.push_str(&store_fn("store_mem", "mem_buf", MEM_LEN, "The memories."));
+    s
+}
