@@ -1,8 +1,9 @@
 //! The GPU backend against the CPU reference (f32 and f64), plant by plant.
 //!
-//! One device and pipeline per test binary (a `OnceLock`), shared by every test. Without
-//! an adapter a test prints that it skipped, unless `EDFJ_REQUIRE_GPU` is set, in which
-//! case it fails.
+//! Every test runs both mappings: one invocation per plant (`lanes = 1`) and a plant spread
+//! over 16 invocations. One device per test binary (a `OnceLock`), shared by every test.
+//! Without an adapter a test prints that it skipped, unless `EDFJ_REQUIRE_GPU` is set, in
+//! which case it fails.
 
 use edfj_mc::backend::gpu::{GpuBackend, GpuConfig};
 use edfj_mc::backend::{Backend, BackendError};
@@ -168,11 +169,21 @@ fn check_against_cpu(label: &str, plants: &[RunParams], gpu: &[RunMetrics]) {
     );
 }
 
-fn run_gpu(b: &GpuBackend, plants: &[RunParams]) -> Vec<RunMetrics> {
+/// The mappings every test checks.
+const LANES: [usize; 2] = [1, 16];
+
+fn cfg(b: &GpuBackend, lanes: usize) -> GpuConfig {
+    GpuConfig {
+        lanes,
+        ..b.config().clone()
+    }
+}
+
+fn run_gpu(b: &GpuBackend, plants: &[RunParams], lanes: usize) -> Vec<RunMetrics> {
     let t = Instant::now();
-    let m = b.run_chunk(plants).unwrap();
+    let m = b.run_chunk_with(plants, &cfg(b, lanes)).unwrap();
     eprintln!(
-        "GPU: {} plants in {:.2} s",
+        "GPU ({lanes} lanes): {} plants in {:.2} s",
         plants.len(),
         t.elapsed().as_secs_f64()
     );
@@ -186,19 +197,25 @@ fn paper_scenario_matches_cpu() {
         "scenarios/paper.toml",
         &["simulation.t_end=1.0", "simulation.dt=1e-4"],
     );
-    let g = run_gpu(b, std::slice::from_ref(&p));
-    eprintln!("paper GPU: {:?}", g[0]);
-    check_against_cpu("paper", std::slice::from_ref(&p), &g);
-    // closed-loop.md §8, the independent f64 implementation.
-    let want_rms = [0.01896493, 0.00996350, 0.00588402];
-    for j in 0..3 {
-        let r = rel(g[0].e_rms[j], want_rms[j]);
-        assert!(
-            r <= REL_VS_CPU_F64,
-            "paper e_rms[{j}]: GPU {:.8e} vs closed-loop.md {:.8e}: {r:.2e}",
-            g[0].e_rms[j],
-            want_rms[j]
+    for lanes in LANES {
+        let g = run_gpu(b, std::slice::from_ref(&p), lanes);
+        eprintln!("paper GPU ({lanes} lanes): {:?}", g[0]);
+        check_against_cpu(
+            &format!("paper, {lanes} lanes"),
+            std::slice::from_ref(&p),
+            &g,
         );
+        // closed-loop.md §8, the independent f64 implementation.
+        let want_rms = [0.01896493, 0.00996350, 0.00588402];
+        for j in 0..3 {
+            let r = rel(g[0].e_rms[j], want_rms[j]);
+            assert!(
+                r <= REL_VS_CPU_F64,
+                "paper e_rms[{j}] ({lanes} lanes): GPU {:.8e} vs closed-loop.md {:.8e}: {r:.2e}",
+                g[0].e_rms[j],
+                want_rms[j]
+            );
+        }
     }
 }
 
@@ -209,9 +226,15 @@ fn adaptive_scenario_matches_cpu() {
         "scenarios/adaptive.toml",
         &["simulation.t_end=1.0", "simulation.dt=1e-4"],
     );
-    let g = run_gpu(b, std::slice::from_ref(&p));
-    eprintln!("adaptive GPU: {:?}", g[0]);
-    check_against_cpu("adaptive", std::slice::from_ref(&p), &g);
+    for lanes in LANES {
+        let g = run_gpu(b, std::slice::from_ref(&p), lanes);
+        eprintln!("adaptive GPU ({lanes} lanes): {:?}", g[0]);
+        check_against_cpu(
+            &format!("adaptive, {lanes} lanes"),
+            std::slice::from_ref(&p),
+            &g,
+        );
+    }
 }
 
 /// 64 plants of the paper scenario with perturbed actual parameters, three of them
@@ -263,31 +286,36 @@ fn random_plants() -> Vec<RunParams> {
 fn random_plants_match_cpu_and_do_not_depend_on_dispatch_sizes() {
     let Some(b) = gpu() else { return };
     let plants = random_plants();
-    let g = run_gpu(b, &plants);
-    let n_div = g.iter().filter(|m| m.diverged).count();
-    assert!(
-        n_div >= 1,
-        "no plant diverged: the divergence path is untested"
-    );
-    check_against_cpu("random", &plants, &g);
-
-    // Cut into chunks of 24 plants and dispatches of 7 samples: the same numbers.
-    let small = GpuConfig {
-        max_chunk: 24,
-        plant_steps_per_dispatch: usize::MAX,
-        max_steps_per_dispatch: 7,
-        lanes: b.config().lanes,
-    };
-    let t = Instant::now();
-    let g2 = b.run_chunk_with(&plants, &small).unwrap();
-    eprintln!("GPU, small dispatches: {:.2} s", t.elapsed().as_secs_f64());
-    for (i, (a, c)) in g.iter().zip(&g2).enumerate() {
-        // Debug text, so that the NaN e_rms of a plant diverged before t_settle compares.
-        assert_eq!(
-            format!("{a:?}"),
-            format!("{c:?}"),
-            "plant {i}: default dispatches vs chunks of 24 plants × 7 samples"
+    for lanes in LANES {
+        let g = run_gpu(b, &plants, lanes);
+        let n_div = g.iter().filter(|m| m.diverged).count();
+        assert!(
+            n_div >= 1,
+            "no plant diverged: the divergence path is untested"
         );
+        check_against_cpu(&format!("random, {lanes} lanes"), &plants, &g);
+
+        // Cut into chunks of 24 plants and dispatches of 47 samples: the same numbers.
+        let small = GpuConfig {
+            max_chunk: 24,
+            plant_steps_per_dispatch: usize::MAX,
+            max_steps_per_dispatch: 47,
+            lanes,
+        };
+        let t = Instant::now();
+        let g2 = b.run_chunk_with(&plants, &small).unwrap();
+        eprintln!(
+            "GPU ({lanes} lanes), small dispatches: {:.2} s",
+            t.elapsed().as_secs_f64()
+        );
+        for (i, (a, c)) in g.iter().zip(&g2).enumerate() {
+            // Debug text, so that the NaN e_rms of a plant diverged before t_settle compares.
+            assert_eq!(
+                format!("{a:?}"),
+                format!("{c:?}"),
+                "plant {i} ({lanes} lanes): default dispatches vs chunks of 24 plants × 47 samples"
+            );
+        }
     }
 }
 
@@ -302,13 +330,23 @@ fn traced_adaptive_run_matches_cpu() {
             "simulation.t_settle=0.2",
         ],
     );
+    for lanes in LANES {
+        check_traced(b, &p, lanes);
+    }
+}
+
+fn check_traced(b: &GpuBackend, p: &RunParams, lanes: usize) {
     let every = 37;
-    let g: RunOutput = b.simulate_traced(&p, every).unwrap();
-    let untraced = b.run_chunk(std::slice::from_ref(&p)).unwrap();
-    assert_eq!(g.metrics, untraced[0], "traced vs untraced metrics");
+    let g: RunOutput = b.simulate_traced_with(p, every, &cfg(b, lanes)).unwrap();
+    let untraced = run_gpu(b, std::slice::from_ref(p), lanes);
+    assert_eq!(
+        g.metrics, untraced[0],
+        "traced vs untraced metrics ({lanes} lanes)"
+    );
+    eprintln!("trace ({lanes} lanes):");
     for (label, c) in [
-        ("CPU f32", simulate::<f32>(&p, Some(every))),
-        ("CPU f64", simulate::<f64>(&p, Some(every))),
+        ("CPU f32", simulate::<f32>(p, Some(every))),
+        ("CPU f64", simulate::<f64>(p, Some(every))),
     ] {
         assert_eq!(g.trace.len(), c.trace.len(), "trace rows GPU vs {label}");
         for (r, (gr, cr)) in g.trace.iter().zip(&c.trace).enumerate() {
@@ -358,7 +396,7 @@ fn traced_adaptive_run_matches_cpu() {
         assert!(fails.is_empty(), "trace failures:\n{}", fails.join("\n"));
     }
     assert_eq!(g.final_state.len(), edfj_mc::layout::STATE_LEN);
-    let c = simulate::<f32>(&p, None);
+    let c = simulate::<f32>(p, None);
     for (j, (a, b)) in g
         .final_state
         .iter()

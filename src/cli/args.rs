@@ -29,6 +29,26 @@ pub enum Command {
     Validate(ValidateArgs),
     /// Plant-steps per second of each backend.
     Bench(BenchArgs),
+    /// Print the generated WGSL kernel of one variant (for reading it).
+    #[command(hide = true)]
+    GpuKernel(GpuKernelArgs),
+}
+
+/// `edfj-mc gpu-kernel` (hidden).
+#[derive(clap::Args, Debug)]
+pub struct GpuKernelArgs {
+    /// Invocations per plant (1: one per plant; 2..64: a plant over a workgroup).
+    #[arg(long, default_value_t = 1)]
+    pub gpu_lanes: usize,
+    /// Disturbance windows the kernel is compiled for.
+    #[arg(long, default_value_t = 2)]
+    pub windows: usize,
+    /// The traced variant (writes the trace of plant 0).
+    #[arg(long)]
+    pub traced: bool,
+    /// The CPU-device variant (network weights and memories flushed below 2^-60).
+    #[arg(long)]
+    pub flush: bool,
 }
 
 /// Which backend integrates the plants.
@@ -67,6 +87,11 @@ pub struct BackendArgs {
     /// CPU worker threads (default: one per core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// GPU invocations per plant: 1 (a plant in one invocation's registers) or 2, 4, 8,
+    /// 16, 32, 64 (a plant spread over a workgroup). Default: 1 on CPU Vulkan devices, 16
+    /// on GPUs.
+    #[arg(long, value_name = "N")]
+    pub gpu_lanes: Option<usize>,
 }
 
 /// `edfj-mc simulate`.
@@ -108,6 +133,9 @@ pub struct BenchArgs {
     /// GPU adapter (substring of its name).
     #[arg(long)]
     pub adapter: Option<String>,
+    /// GPU invocations per plant to measure (default: 1 and 16).
+    #[arg(long, value_name = "N")]
+    pub gpu_lanes: Option<usize>,
     /// Print a JSON array of rows instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -201,6 +229,9 @@ pub struct ValidateArgs {
     /// GPU adapter (substring of its name).
     #[arg(long)]
     pub adapter: Option<String>,
+    /// GPU invocations per plant (default: the device's; see `simulate --help`).
+    #[arg(long, value_name = "N")]
+    pub gpu_lanes: Option<usize>,
     /// Worst plants to print.
     #[arg(long, default_value_t = 5)]
     pub show: usize,

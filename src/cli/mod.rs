@@ -66,5 +66,25 @@ pub fn run(cli: args::Cli) -> Result<(), CliError> {
         args::Command::Replay(a) => commands::replay::run(a),
         args::Command::Validate(a) => commands::validate::run(a),
         args::Command::Bench(a) => commands::bench::run(a),
+        args::Command::GpuKernel(a) => {
+            crate::backend::gpu::check_lanes(a.gpu_lanes)
+                .map_err(|e| CliError::BadInput(e.to_string()))?;
+            if a.windows > crate::backend::gpu::pack::MAX_DIST {
+                return Err(CliError::BadInput(format!(
+                    "--windows: at most {}",
+                    crate::backend::gpu::pack::MAX_DIST
+                )));
+            }
+            print!(
+                "{}",
+                crate::backend::gpu::kernel::shader_source(crate::backend::gpu::codegen::Variant {
+                    lanes: a.gpu_lanes,
+                    n_dist: a.windows,
+                    traced: a.traced,
+                    flush: a.flush,
+                })
+            );
+            Ok(())
+        }
     }
 }

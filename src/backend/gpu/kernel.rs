@@ -75,6 +75,11 @@ pub fn wgsl_header(v: Variant) -> String {
     s
 }
 
+/// Invocations per workgroup of variant `v`.
+pub fn workgroup_size(v: Variant) -> usize {
+    codegen::lanes::workgroup_size(v.lanes)
+}
+
 /// The pieces of variant `v`'s source, in order, as (name, source).
 pub fn shader_pieces(v: Variant) -> Vec<(&'static str, String)> {
     let (gen, driver) = if v.lanes == 1 {

@@ -40,7 +40,7 @@ use crate::sim::metrics::RunMetrics;
 use crate::sim::run::{RunOutput, TraceRow};
 use codegen::Variant;
 use context::GpuContext;
-use kernel::{Kernel, WG_SIZE};
+use kernel::Kernel;
 use pack::*;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -53,8 +53,13 @@ const CANARY_ITERS: u32 = 2;
 /// llvmpipe (Mesa's lavapipe) caps the loop iterations of one shader invocation at this,
 /// in all loops together (its gallivm loop limiter), and silently leaves the loops beyond.
 pub const LLVMPIPE_LOOP_CAP: usize = 65_535;
-/// Loop iterations per sample in both mappings: the sample loop and the 4 RK4 stages.
-pub const LOOP_ITERS_PER_SAMPLE: usize = 5;
+/// Loop iterations llvmpipe charges per sample in both mappings: the sample loop, the 4
+/// RK4 stages and the stage loop's exit (gallivm's limiter also counts the iteration in
+/// which a loop exits; measured: 5 per sample gets cut by the canary).
+pub const LOOP_ITERS_PER_SAMPLE: usize = 6;
+/// Loop iterations left for the loops outside the step loop (the per-dispatch coefficient
+/// load of the lanes mapping, the canary).
+const LOOP_ITERS_RESERVED: usize = 512;
 /// Invocations per plant that the lanes mapping supports (dividing [`WG_SIZE`]).
 pub const LANE_COUNTS: &[usize] = &[1, 2, 4, 8, 16, 32, 64];
 
@@ -85,9 +90,8 @@ impl GpuConfig {
             Self {
                 max_chunk: 1 << 14,
                 plant_steps_per_dispatch: 1 << 24,
-                max_steps_per_dispatch: (LLVMPIPE_LOOP_CAP - 4 * CANARY_ITERS as usize)
-                    / LOOP_ITERS_PER_SAMPLE
-                    - 1,
+                max_steps_per_dispatch: (LLVMPIPE_LOOP_CAP - LOOP_ITERS_RESERVED)
+                    / LOOP_ITERS_PER_SAMPLE,
                 lanes: 1,
             }
         } else {
@@ -178,6 +182,15 @@ impl GpuBackend {
     /// when first needed ([`GpuBackend::kernel`]).
     pub fn with_config(ctx: GpuContext, cfg: GpuConfig) -> Result<Self, BackendError> {
         check_lanes(cfg.lanes)?;
+        let wg = codegen::lanes::workgroup_size(cfg.lanes) as u32;
+        if wg > ctx.limits.max_compute_invocations_per_workgroup
+            || wg > ctx.limits.max_compute_workgroup_size_x
+        {
+            return Err(BackendError::Unsupported(format!(
+                "--gpu-lanes {}: {wg} invocations per workgroup exceed {}'s limit of {}",
+                cfg.lanes, ctx.info.name, ctx.limits.max_compute_invocations_per_workgroup
+            )));
+        }
         let table = codegen::lanes::slot_table();
         let slots = ctx.scoped("allocating the slot table", || {
             ctx.device.create_buffer(&wgpu::BufferDescriptor {
@@ -226,8 +239,8 @@ impl GpuBackend {
     pub fn chunk_capacity(&self, cfg: &GpuConfig) -> usize {
         let per_plant = (param_len(MAX_DIST).max(STATE_LEN) as u64) * WORD_BYTES;
         let by_binding = (self.ctx.limits.max_storage_buffer_binding_size / per_plant) as usize;
-        let by_dispatch = self.ctx.limits.max_compute_workgroups_per_dimension as usize
-            * (WG_SIZE / cfg.lanes.max(1));
+        let per_group = codegen::lanes::workgroup_size(cfg.lanes) / cfg.lanes.max(1);
+        let by_dispatch = self.ctx.limits.max_compute_workgroups_per_dimension as usize * per_group;
         cfg.max_chunk.min(by_binding).min(by_dispatch).max(1)
     }
 
@@ -323,7 +336,7 @@ impl GpuBackend {
     ) -> Result<(), BackendError> {
         let dev = &self.ctx.device;
         let q = &self.ctx.queue;
-        let groups = (n * kern.variant.lanes).div_ceil(WG_SIZE) as u32;
+        let groups = (n * kern.variant.lanes).div_ceil(kernel::workgroup_size(kern.variant)) as u32;
         let mut prev: Option<wgpu::SubmissionIndex> = None;
         for d in 0..n_disp {
             let mut enc = dev.create_command_encoder(&Default::default());
@@ -570,6 +583,19 @@ impl Backend for GpuBackend {
         plant: &RunParams,
         trace_every: usize,
     ) -> Result<RunOutput, BackendError> {
+        self.simulate_traced_with(plant, trace_every, &self.cfg)
+    }
+}
+
+impl GpuBackend {
+    /// [`Backend::simulate_traced`] with an explicit mapping and work sizes.
+    pub fn simulate_traced_with(
+        &self,
+        plant: &RunParams,
+        trace_every: usize,
+        cfg: &GpuConfig,
+    ) -> Result<RunOutput, BackendError> {
+        check_lanes(cfg.lanes)?;
         let every = trace_every.max(1);
         let n_steps = plant.simulation.n_steps();
         let rows = n_steps / every + 2;
@@ -581,8 +607,7 @@ impl Backend for GpuBackend {
                  less often (larger trace_every)"
             )));
         }
-        let out =
-            self.run_device_chunk(std::slice::from_ref(plant), Some((every, rows)), &self.cfg)?;
+        let out = self.run_device_chunk(std::slice::from_ref(plant), Some((every, rows)), cfg)?;
         let m = out.metrics.into_iter().next().expect("one plant");
         // Samples taken: 0..=n_steps, or 0..steps-1 when the state diverged after step `steps`.
         let last = if m.diverged { m.steps - 1 } else { n_steps };

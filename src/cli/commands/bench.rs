@@ -26,6 +26,16 @@ pub struct BenchRow {
     pub plant_steps_per_s: f64,
     /// Device, in words.
     pub device: String,
+    /// GPU: invocations per plant (the mapping).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lanes: Option<usize>,
+    /// GPU: samples one dispatch advances a plant by.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub steps_per_dispatch: Option<usize>,
+    /// GPU: seconds of the first dispatch (one plant, one step), which includes the
+    /// pipeline creation and the driver's compilation unless the driver cached it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_dispatch_s: Option<f64>,
 }
 
 /// Times `backend` on `plants` copies of `p` (best of `repeats`).
@@ -56,7 +66,68 @@ pub fn measure(
         threads,
         plant_steps_per_s: (plants * p.simulation.n_steps()) as f64 / best,
         device: backend.device(),
+        lanes: None,
+        steps_per_dispatch: None,
+        first_dispatch_s: None,
     })
+}
+
+/// The GPU rows: each mapping (`--gpu-lanes`, default 1 and 16) at each plant count.
+fn gpu_rows(
+    a: &BenchArgs,
+    p: &RunParams,
+    with_steps: &dyn Fn(usize) -> RunParams,
+) -> Result<Vec<BenchRow>, CliError> {
+    let lanes = match a.gpu_lanes {
+        Some(l) => {
+            crate::backend::gpu::check_lanes(l).map_err(|e| CliError::BadInput(e.to_string()))?;
+            vec![l]
+        }
+        None => vec![1, 16],
+    };
+    let mut rows = Vec::new();
+    for l in lanes {
+        let gpu = match crate::backend::gpu::GpuBackend::with_lanes(a.adapter.as_deref(), Some(l)) {
+            // `auto` measures hardware GPUs only (the CPU rows already measure this machine).
+            Ok(g) if a.backend == BackendKind::Auto && g.context().is_cpu() => return Ok(rows),
+            Ok(g) => g,
+            Err(_) if a.backend == BackendKind::Auto => return Ok(rows),
+            Err(e) => return Err(e.into()),
+        };
+        // A CPU Vulkan device runs the kernel some 10⁴ times slower than a GPU: keep its
+        // default bench short.
+        let p = match a.steps {
+            Some(s) => with_steps(s),
+            None if gpu.context().is_cpu() => with_steps(24),
+            None => p.clone(),
+        };
+        let counts = if a.plants.is_empty() {
+            vec![1_000, 10_000, 100_000]
+        } else {
+            a.plants.clone()
+        };
+        for n in counts {
+            let r = crate::backend::gpu::bench(&gpu, &p, n)?;
+            if r.diverged > 0 {
+                return Err(CliError::Failed(
+                    "bench plant diverged; choose stable gains".into(),
+                ));
+            }
+            rows.push(BenchRow {
+                backend: "gpu".into(),
+                precision: "f32".into(),
+                plants: n,
+                steps: r.steps_per_plant,
+                threads: 0,
+                plant_steps_per_s: r.plant_steps_per_s,
+                device: r.device,
+                lanes: Some(r.lanes),
+                steps_per_dispatch: Some(r.steps_per_dispatch),
+                first_dispatch_s: Some(r.warmup_s),
+            });
+        }
+    }
+    Ok(rows)
 }
 
 /// Runs the command.
@@ -96,45 +167,7 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
         }
     }
     if matches!(a.backend, BackendKind::Gpu | BackendKind::Auto) {
-        let gpu = match crate::backend::gpu::GpuBackend::new(a.adapter.as_deref()) {
-            // `auto` measures hardware GPUs only (the CPU rows already measure this machine).
-            Ok(g) if a.backend == BackendKind::Auto && g.context().is_cpu() => None,
-            Ok(g) => Some(g),
-            Err(_) if a.backend == BackendKind::Auto => None,
-            Err(e) => return Err(e.into()),
-        };
-        if let Some(gpu) = gpu {
-            // A CPU Vulkan device runs the kernel some 10⁴ times slower than a GPU: keep its
-            // default bench short.
-            let cpu_device = gpu.context().is_cpu();
-            let p = match a.steps {
-                Some(s) => with_steps(s),
-                None if cpu_device => with_steps(24),
-                None => p.clone(),
-            };
-            let counts = if a.plants.is_empty() {
-                vec![1_000, 10_000, 100_000]
-            } else {
-                a.plants.clone()
-            };
-            for n in counts {
-                let r = crate::backend::gpu::bench(&gpu, &p, n)?;
-                if r.diverged > 0 {
-                    return Err(CliError::Failed(
-                        "bench plant diverged; choose stable gains".into(),
-                    ));
-                }
-                rows.push(BenchRow {
-                    backend: "gpu".into(),
-                    precision: "f32".into(),
-                    plants: n,
-                    steps: r.steps_per_plant,
-                    threads: 0,
-                    plant_steps_per_s: r.plant_steps_per_s,
-                    device: r.device,
-                });
-            }
-        }
+        rows.extend(gpu_rows(&a, &p, &with_steps)?);
     }
     if a.json {
         println!(
@@ -143,13 +176,32 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
         );
     } else {
         println!(
-            "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18}  device",
-            "back", "prec", "plants", "steps", "threads", "plant-steps/s"
+            "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18} {:>5} {:>6} {:>8}  device",
+            "back",
+            "prec",
+            "plants",
+            "steps",
+            "threads",
+            "plant-steps/s",
+            "lanes",
+            "spd",
+            "first_s"
         );
+        let opt = |v: Option<usize>| v.map_or("-".to_string(), |v| v.to_string());
         for r in &rows {
             println!(
-                "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18.0}  {}",
-                r.backend, r.precision, r.plants, r.steps, r.threads, r.plant_steps_per_s, r.device
+                "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18.0} {:>5} {:>6} {:>8}  {}",
+                r.backend,
+                r.precision,
+                r.plants,
+                r.steps,
+                r.threads,
+                r.plant_steps_per_s,
+                opt(r.lanes),
+                opt(r.steps_per_dispatch),
+                r.first_dispatch_s
+                    .map_or("-".to_string(), |v| format!("{v:.1}")),
+                r.device
             );
         }
     }

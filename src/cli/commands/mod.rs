@@ -15,6 +15,9 @@ use crate::backend::{Backend, Precision};
 /// Builds the backend a command asked for. `auto` takes a hardware GPU when there is one
 /// and the CPU otherwise (a CPU Vulkan device such as lavapipe is never chosen by `auto`).
 pub fn select_backend(a: &BackendArgs) -> Result<Box<dyn Backend>, CliError> {
+    if let Some(l) = a.gpu_lanes {
+        crate::backend::gpu::check_lanes(l).map_err(|e| CliError::BadInput(e.to_string()))?;
+    }
     let precision: Option<Precision> = a
         .precision
         .as_deref()
@@ -33,13 +36,13 @@ pub fn select_backend(a: &BackendArgs) -> Result<Box<dyn Backend>, CliError> {
                         .into(),
                 ));
             }
-            gpu_backend(a.adapter.as_deref(), false)
+            gpu_backend(a.adapter.as_deref(), a.gpu_lanes, false)
                 .map_err(CliError::from)?
                 .ok_or_else(unreachable_none)
         }
         BackendKind::Auto => {
             if precision != Some(Precision::F64) {
-                if let Ok(Some(b)) = gpu_backend(a.adapter.as_deref(), true) {
+                if let Ok(Some(b)) = gpu_backend(a.adapter.as_deref(), a.gpu_lanes, true) {
                     return Ok(b);
                 }
             }
@@ -59,9 +62,10 @@ fn unreachable_none() -> CliError {
 /// Vulkan implementation such as lavapipe gives `Ok(None)`: the CPU backend is faster there.
 pub fn gpu_backend(
     adapter: Option<&str>,
+    lanes: Option<usize>,
     hardware_only: bool,
 ) -> Result<Option<Box<dyn Backend>>, crate::backend::BackendError> {
-    let b = crate::backend::gpu::GpuBackend::new(adapter)?;
+    let b = crate::backend::gpu::GpuBackend::with_lanes(adapter, lanes)?;
     if hardware_only && b.context().is_cpu() {
         return Ok(None);
     }

@@ -83,6 +83,7 @@ pub fn run(a: ReplayArgs) -> Result<(), CliError> {
         precision,
         adapter: a.adapter.clone(),
         threads: 1,
+        gpu_lanes: None,
     })?;
     let every = a
         .trace_every

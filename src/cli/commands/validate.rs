@@ -71,8 +71,16 @@ pub fn run(a: ValidateArgs) -> Result<(), CliError> {
     if plants.is_empty() {
         return Err(CliError::BadInput("--plants: must be at least 1".into()));
     }
-    let gpu = GpuBackend::new(a.adapter.as_deref())?;
-    eprintln!("validating {} plants on {}", plants.len(), gpu.device());
+    if let Some(l) = a.gpu_lanes {
+        crate::backend::gpu::check_lanes(l).map_err(|e| CliError::BadInput(e.to_string()))?;
+    }
+    let gpu = GpuBackend::with_lanes(a.adapter.as_deref(), a.gpu_lanes)?;
+    eprintln!(
+        "validating {} plants on {} ({} invocation(s) per plant)",
+        plants.len(),
+        gpu.device(),
+        gpu.config().lanes
+    );
     let g = gpu.run_chunk(&plants)?;
     let c32 = CpuBackend::new(Precision::F32, 0)?.run_chunk(&plants)?;
     let c64 = CpuBackend::new(Precision::F64, 0)?.run_chunk(&plants)?;

@@ -591,7 +591,10 @@ impl Module {
             for (id, (op, _)) in t.nodes.iter().enumerate() {
                 if let (Op::Input(i), true) = (op, ctx.live[id]) {
                     let inp = &t.inputs[*i as usize];
-                    let name = ident(&inp.name);
+                    let mut name = ident(&inp.name);
+                    if inp.flush && name == inp.expr {
+                        name.push_str("_f");
+                    }
                     if inp.flush {
                         let _ = writeln!(w.out, "    let {name} = flush_tiny({});", inp.expr);
                     } else if name != inp.expr {

@@ -43,7 +43,7 @@ pub struct Variant {
 /// The flush threshold of [`Variant::flush`], 2^-60: a weight or memory below it enters
 /// sums of order 10^-5..1, where it is 10^13 times below the f32 resolution; above it, a
 /// product of two such values cannot underflow (2^-120 > 2^-126).
-pub const FLUSH_BELOW: f32 = 8.673_617e-19;
+pub const FLUSH_BELOW: f32 = 1.0 / (1u64 << 60) as f32;
 
 /// True for the state slots that [`Variant::flush`] flushes: the network weights.
 pub fn flushed_slot(j: usize) -> bool {

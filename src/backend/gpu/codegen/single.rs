@@ -107,7 +107,8 @@ fn emit_update_memory(m: &mut Module, flush: bool) {
     );
 }
 
-fn emit_initial_state(m: &mut Module, n_dist: usize) {
+/// `initial_state(c: Coeffs) -> InitResult`: [`ClosedLoop::initial_state`].
+pub fn emit_initial_state_into(m: &mut Module, n_dist: usize) {
     let (t, x) = sym::trace(|| {
         let c = coeff_inputs(n_dist, |i| format!("c[{i}u]"));
         let cl = ClosedLoop::<Sym>::from_coeffs(n_dist, &c);
@@ -131,21 +132,39 @@ fn emit_initial_state(m: &mut Module, n_dist: usize) {
 
 /// The three RK4 combinations of `rk4.rs`, component by component.
 pub fn emit_rk4(m: &mut Module) {
-    let arr = |var: &str| -> [Sym; STATE_LEN] {
-        std::array::from_fn(|j| Sym::input(format!("{var}[{j}u]"), format!("{var}{j}")))
+    emit_rk4_len(m, STATE_LEN, "");
+}
+
+/// The RK4 combinations over arrays of `len` components, named `rk4_*` or `rk4_*_{tag}`.
+pub fn emit_rk4_len(m: &mut Module, len: usize, tag: &str) {
+    let name = |n: &str| -> String {
+        if tag.is_empty() {
+            format!("rk4_{n}")
+        } else {
+            format!("rk4_{n}_{tag}")
+        }
     };
+    let arr = |var: &str| -> Vec<Sym> {
+        (0..len)
+            .map(|j| Sym::input(format!("{var}[{j}u]"), format!("{var}{j}")))
+            .collect()
+    };
+    let ty = format!("array<f32, {len}>");
     let (t, v) = sym::trace(|| {
         let (x, k) = (arr("x"), arr("k"));
         let c = Sym::input("c", "c");
-        let v: [Sym; STATE_LEN] = std::array::from_fn(|j| rk4::stage_input(x[j], c, k[j]));
-        v
+        (0..len)
+            .map(|j| rk4::stage_input(x[j], c, k[j]))
+            .collect::<Vec<_>>()
     });
+    let (f, st) = (name("stage_input"), name("stage_result"));
+    let p = format!("x: {ty}, c: f32, k: {ty}");
     m.root(
         &t,
         RootFn {
-            name: "rk4_stage_input",
-            params: "x: State, c: f32, k: State",
-            out_struct: "StageResult",
+            name: &f,
+            params: &p,
+            out_struct: &st,
             outputs: vec![group("v", &v, None)],
             doc: "rk4::stage_input per component: x + c k.",
             named_inputs: false,
@@ -153,15 +172,18 @@ pub fn emit_rk4(m: &mut Module) {
     );
     let (t, v) = sym::trace(|| {
         let (acc, k) = (arr("acc"), arr("k"));
-        let v: [Sym; STATE_LEN] = std::array::from_fn(|j| rk4::accumulate(acc[j], k[j]));
-        v
+        (0..len)
+            .map(|j| rk4::accumulate(acc[j], k[j]))
+            .collect::<Vec<_>>()
     });
+    let (f, st) = (name("accumulate"), name("accumulate_result"));
+    let p = format!("acc: {ty}, k: {ty}");
     m.root(
         &t,
         RootFn {
-            name: "rk4_accumulate",
-            params: "acc: State, k: State",
-            out_struct: "AccumulateResult",
+            name: &f,
+            params: &p,
+            out_struct: &st,
             outputs: vec![group("v", &v, None)],
             doc: "rk4::accumulate per component: acc + 2 k.",
             named_inputs: false,
@@ -170,15 +192,18 @@ pub fn emit_rk4(m: &mut Module) {
     let (t, v) = sym::trace(|| {
         let (x, acc, k) = (arr("x"), arr("acc"), arr("k"));
         let sixth = Sym::input("sixth", "sixth");
-        let v: [Sym; STATE_LEN] = std::array::from_fn(|j| rk4::combine(x[j], sixth, acc[j], k[j]));
-        v
+        (0..len)
+            .map(|j| rk4::combine(x[j], sixth, acc[j], k[j]))
+            .collect::<Vec<_>>()
     });
+    let (f, st) = (name("combine"), name("combine_result"));
+    let p = format!("x: {ty}, sixth: f32, acc: {ty}, k: {ty}");
     m.root(
         &t,
         RootFn {
-            name: "rk4_combine",
-            params: "x: State, sixth: f32, acc: State, k: State",
-            out_struct: "CombineResult",
+            name: &f,
+            params: &p,
+            out_struct: &st,
             outputs: vec![group("v", &v, None)],
             doc: "rk4::combine per component: x + h/6 (acc + k4).",
             named_inputs: false,
@@ -248,7 +273,7 @@ pub fn generate(v: Variant) -> String {
     let mut m = Module::default();
     emit_rhs(&mut m, v.n_dist, v.flush);
     emit_update_memory(&mut m, v.flush);
-    emit_initial_state(&mut m, v.n_dist);
+    emit_initial_state_into(&mut m, v.n_dist);
     emit_rk4(&mut m);
     s.push_str(&m.finish());
     s.push_str(&divergence_fn());
