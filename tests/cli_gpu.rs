@@ -50,6 +50,50 @@ fn validate_agrees_on_a_randomised_campaign_with_diverging_plants() {
 }
 
 #[test]
+fn validate_agrees_with_a_plant_over_16_lanes() {
+    if !have_adapter() {
+        return;
+    }
+    let o = bin()
+        .args([
+            "validate",
+            "scenarios/paper-mc.toml",
+            "--plants",
+            "8",
+            "--gpu-lanes",
+            "16",
+        ])
+        .args([
+            "--set",
+            "simulation.t_end=0.05",
+            "--set",
+            "simulation.t_settle=0.02",
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "validate failed:\n{stdout}\n{stderr}"
+    );
+    assert!(stdout.contains("all 8 plants agree"), "{stdout}");
+    assert!(stderr.contains("16 invocation(s) per plant"), "{stderr}");
+    // A lane count the kernel does not support is bad input.
+    let o = bin()
+        .args(["validate", "scenarios/paper.toml", "--gpu-lanes", "3"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+#[test]
 fn gpu_without_an_adapter_exits_1_and_says_how_to_get_one() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");

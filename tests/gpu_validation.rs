@@ -295,11 +295,11 @@ fn random_plants_match_cpu_and_do_not_depend_on_dispatch_sizes() {
         );
         check_against_cpu(&format!("random, {lanes} lanes"), &plants, &g);
 
-        // Cut into chunks of 24 plants and dispatches of 47 samples: the same numbers.
+        // Cut into chunks of 24 plants and dispatches of 7 samples: the same numbers.
         let small = GpuConfig {
             max_chunk: 24,
             plant_steps_per_dispatch: usize::MAX,
-            max_steps_per_dispatch: 47,
+            max_steps_per_dispatch: 7,
             lanes,
         };
         let t = Instant::now();
@@ -313,7 +313,7 @@ fn random_plants_match_cpu_and_do_not_depend_on_dispatch_sizes() {
             assert_eq!(
                 format!("{a:?}"),
                 format!("{c:?}"),
-                "plant {i} ({lanes} lanes): default dispatches vs chunks of 24 plants × 47 samples"
+                "plant {i} ({lanes} lanes): default dispatches vs chunks of 24 plants × 7 samples"
             );
         }
     }

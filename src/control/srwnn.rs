@@ -65,17 +65,21 @@ pub fn adapt<T: Real>(theta: T, s: T, lambda: T, sigma: T, w: T) -> T {
     lambda * (theta * s - sigma * w)
 }
 
-/// The network output from its slots, in slot order: (y = wΦ + Σ a_k x_k, Φ = Π φ_k).
+/// The network output from its slots, in slot order: (y = wΦ + Σ a_k x_k, Φ = Π φ_k, and
+/// the prefix products prefix[k] = Π_{l<k} φ_l that [`output_theta`] builds P_k from).
 #[inline(always)]
-pub fn combine<T: Real>(phi: &[T], ax: &[T], wout: T) -> (T, T) {
-    T::scope("srwnn_combine", phi.len(), || {
-        let mut big_phi = T::one();
+pub fn combine<T: Real, const N: usize>(phi: &[T; N], ax: &[T; N], wout: T) -> (T, T, [T; N]) {
+    T::scope("srwnn_combine", N, || {
+        let mut prefix = [T::one(); N];
+        for k in 1..N {
+            prefix[k] = prefix[k - 1] * phi[k - 1];
+        }
+        let big_phi = prefix[N - 1] * phi[N - 1];
         let mut lin = T::zero();
-        for (p, a) in phi.iter().zip(ax) {
-            big_phi *= *p;
+        for a in ax {
             lin += *a;
         }
-        (wout * big_phi + lin, big_phi)
+        (wout * big_phi + lin, big_phi, prefix)
     })
 }
 
@@ -120,12 +124,8 @@ pub fn output_theta<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N], thet
     let phi: [T; N] = std::array::from_fn(|k| f[k].phi);
     let ax: [T; N] = std::array::from_fn(|k| f[k].ax);
     let wout = w[w_out(N)];
-    let (y, big_phi) = combine(&phi, &ax, wout);
+    let (y, big_phi, prefix) = combine(&phi, &ax, wout);
     // P_k = prefix[k] · suffix[k+1], without division.
-    let mut prefix = [T::one(); N];
-    for k in 1..N {
-        prefix[k] = prefix[k - 1] * phi[k - 1];
-    }
     let mut suffix = T::one();
     for k in (0..N).rev() {
         let p = prefix[k] * suffix;

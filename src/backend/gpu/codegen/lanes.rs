@@ -272,6 +272,14 @@ fn pre_unflat(v: &[Sym]) -> RhsPre<Sym> {
 /// Length of the flattened RhsPre.
 pub const PRE_LEN: usize = 39;
 
+/// [`srwnn::combine`] of a network of `N` inputs from slices: (y, Φ).
+fn combine_n<const N: usize>(phi: &[Sym], ax: &[Sym], wout: Sym) -> (Sym, Sym) {
+    let phi: [Sym; N] = phi.try_into().expect("N slots");
+    let ax: [Sym; N] = ax.try_into().expect("N slots");
+    let (y, big_phi, _) = srwnn::combine(&phi, &ax, wout);
+    (y, big_phi)
+}
+
 fn emit_lane0(m: &mut Module, v: Variant) {
     let (t, (pre, a)) = sym::trace(|| {
         let c = coeff_inputs(v.n_dist, |i| format!("wg_c[cb + {i}u]"));
@@ -316,7 +324,11 @@ fn emit_lane0(m: &mut Module, v: Variant) {
             let nw = network(net);
             let r = nw.mem_off..nw.mem_off + nw.n_in;
             let iw = nw.w_off + w_out(nw.n_in);
-            let (yn, big_phi) = srwnn::combine(&phi[r.clone()], &ax[r], x[iw]);
+            let (yn, big_phi) = match nw.n_in {
+                NR_IN => combine_n::<NR_IN>(&phi[r.clone()], &ax[r], x[iw]),
+                NA_IN => combine_n::<NA_IN>(&phi[r.clone()], &ax[r], x[iw]),
+                _ => combine_n::<NE_IN>(&phi[r.clone()], &ax[r], x[iw]),
+            };
             let (lambda, sigma) = cl.ctrl.net_gains(net);
             let s = pre.surfaces.of(nw.kind, nw.joint);
             dx[iw] = srwnn::adapt(big_phi, s, lambda, sigma, x[iw]);
