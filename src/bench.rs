@@ -37,6 +37,16 @@ pub struct BenchRow {
     pub plant_steps_per_s: f64,
     /// Device, in words.
     pub device: String,
+    /// GPU: invocations per plant (the mapping, `--gpu-lanes`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lanes: Option<usize>,
+    /// GPU: samples one dispatch advances a plant by.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub steps_per_dispatch: Option<usize>,
+    /// GPU: seconds of the first dispatch (one plant, one step), which includes the
+    /// pipeline creation and the driver's compilation unless the driver cached it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_dispatch_s: Option<f64>,
     /// Wall time of the best repeat (s); not in the JSON rows.
     #[serde(skip)]
     pub wall_s: f64,
@@ -103,6 +113,9 @@ pub fn measure(
         threads,
         plant_steps_per_s: (plants * steps) as f64 / best,
         device: backend.device(),
+        lanes: None,
+        steps_per_dispatch: None,
+        first_dispatch_s: None,
         wall_s: best,
         warmup_s,
     })

@@ -28,11 +28,7 @@ const MAX_FN_LINES: usize = 120;
 
 /// Functions allowed to be longer than [`MAX_FN_LINES`] for now: (file, function, why).
 /// Remove an entry when its function is split; a stale entry fails the test.
-const LONG_FN_EXEMPTIONS: &[(&str, &str, &str)] = &[(
-    "src/backend/gpu/mod.rs",
-    "run_device_chunk",
-    "≈180 lines; being rewritten with the GPU kernel (issue 9 item 5 leaves it to that work)",
-)];
+const LONG_FN_EXEMPTIONS: &[(&str, &str, &str)] = &[];
 
 /// Edges of the import graph ignored for now: (level, from, to, why), where level is the
 /// module whose children they connect (`""` for the crate root). A stale entry fails.

@@ -2,10 +2,11 @@
 //! [`crate::bench::measure`].
 
 use crate::backend::cpu::CpuBackend;
-use crate::backend::Precision;
+use crate::backend::{gpu, Precision};
 use crate::bench::{self, BenchRow};
 use crate::cli::args::{BackendKind, BenchArgs};
 use crate::cli::error::CliError;
+use crate::model::params::RunParams;
 use crate::scenario::{load_file, load_str};
 
 /// Runs the command.
@@ -38,32 +39,52 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
         }
     }
     if matches!(a.backend, BackendKind::Gpu | BackendKind::Auto) {
-        let gpu = match crate::backend::gpu::GpuBackend::new(a.adapter.as_deref()) {
-            // `auto` measures hardware GPUs only (the CPU rows already measure this machine).
-            Ok(g) if a.backend == BackendKind::Auto && g.context().is_cpu() => None,
-            Ok(g) => Some(g),
-            Err(_) if a.backend == BackendKind::Auto => None,
-            Err(e) => return Err(e.into()),
-        };
-        if let Some(gpu) = gpu {
-            // A CPU Vulkan device: keep its default bench short.
-            let p = match a.steps {
-                None if gpu.context().is_cpu() => {
-                    bench::with_steps(&scn.run, bench::CPU_VULKAN_STEPS)
-                }
-                _ => p.clone(),
-            };
-            let counts = if a.plants.is_empty() {
-                bench::GPU_PLANTS.to_vec()
-            } else {
-                a.plants.clone()
-            };
-            for n in counts {
-                rows.push(bench::measure(&gpu, &p, n, 0, 1)?);
-            }
-        }
+        rows.extend(gpu_rows(&a, &scn.run, &p)?);
     }
     print_rows(&rows, a.json)
+}
+
+/// The GPU rows: each mapping (`--gpu-lanes`; by default 1 and 16) at each plant count.
+/// `auto` measures hardware GPUs only (the CPU rows already measure this machine).
+fn gpu_rows(a: &BenchArgs, base: &RunParams, p: &RunParams) -> Result<Vec<BenchRow>, CliError> {
+    let mappings = match a.gpu_lanes {
+        Some(l) => {
+            gpu::check_lanes(l).map_err(|e| CliError::BadInput(e.to_string()))?;
+            vec![l]
+        }
+        None => vec![1, 16],
+    };
+    let mut rows = Vec::new();
+    for lanes in mappings {
+        let gpu = match gpu::GpuBackend::with_lanes(a.adapter.as_deref(), Some(lanes)) {
+            Ok(g) if a.backend == BackendKind::Auto && g.context().is_cpu() => return Ok(rows),
+            Ok(g) => g,
+            Err(_) if a.backend == BackendKind::Auto => return Ok(rows),
+            Err(e) => return Err(e.into()),
+        };
+        // A CPU Vulkan device: keep its default bench short.
+        let p = match a.steps {
+            None if gpu.context().is_cpu() => bench::with_steps(base, bench::CPU_VULKAN_STEPS),
+            _ => p.clone(),
+        };
+        let counts = if a.plants.is_empty() {
+            bench::GPU_PLANTS.to_vec()
+        } else {
+            a.plants.clone()
+        };
+        for n in counts {
+            let mut r = bench::measure(&gpu, &p, n, 0, 1)?;
+            let cap = gpu.chunk_capacity(gpu.config()).min(n.max(1));
+            r.lanes = Some(gpu.config().lanes);
+            r.steps_per_dispatch = Some(
+                gpu.config()
+                    .steps_per_dispatch(cap, p.simulation.n_steps() + 1),
+            );
+            r.first_dispatch_s = Some(r.warmup_s);
+            rows.push(r);
+        }
+    }
+    Ok(rows)
 }
 
 fn print_rows(rows: &[BenchRow], json: bool) -> Result<(), CliError> {
@@ -74,13 +95,24 @@ fn print_rows(rows: &[BenchRow], json: bool) -> Result<(), CliError> {
         return Ok(());
     }
     println!(
-        "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18}  device",
-        "back", "prec", "plants", "steps", "threads", "plant-steps/s"
+        "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18} {:>5} {:>6} {:>8}  device",
+        "back", "prec", "plants", "steps", "threads", "plant-steps/s", "lanes", "spd", "first_s"
     );
+    let opt = |v: Option<usize>| v.map_or("-".to_string(), |v| v.to_string());
     for r in rows {
         println!(
-            "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18.0}  {}",
-            r.backend, r.precision, r.plants, r.steps, r.threads, r.plant_steps_per_s, r.device
+            "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18.0} {:>5} {:>6} {:>8}  {}",
+            r.backend,
+            r.precision,
+            r.plants,
+            r.steps,
+            r.threads,
+            r.plant_steps_per_s,
+            opt(r.lanes),
+            opt(r.steps_per_dispatch),
+            r.first_dispatch_s
+                .map_or("-".to_string(), |v| format!("{v:.1}")),
+            r.device
         );
     }
     Ok(())

@@ -143,6 +143,7 @@ fn replay_backend(a: &ReplayArgs, stored: &Manifest) -> Result<Box<dyn Backend>,
         precision,
         adapter: a.adapter.clone(),
         threads: 1,
+        gpu_lanes: None,
     })
 }
 
