@@ -25,9 +25,8 @@
 # at a time) and EDFJ_SHARD_COUNT together; the merge step finds the shards by their directory
 # names, so give every campaign a fresh directory (here /results/paper-mc).
 # A pod that is evicted, preempted or fails is recreated with the same index and `--resume`
-# continues that shard's finished chunks. Keep its CPU count (--threads) unchanged across
-# retries: `--resume` continues only a run of the same chunk size, which follows the thread
-# count unless --chunk is given. Bad input (exit 2) fails the Job at once instead of retrying.
+# continues that shard's finished chunks (the chunk size does not depend on --threads, so a
+# retry with another CPU count resumes too). Bad input (exit 2) fails the Job at once instead of retrying.
 # podFailurePolicy needs Kubernetes ≥ 1.26; remove it on older clusters.
 apiVersion: v1
 kind: PersistentVolumeClaim

@@ -9,8 +9,8 @@
 # scripts/slurm-submit.sh submits this array and the merge job that follows it. Options on
 # sbatch's command line override the #SBATCH lines below (16 CPUs, 4 h, requeueable, log in the
 # submission directory). The CPU backend runs one thread per allocated CPU
-# (SLURM_CPUS_PER_TASK); keep the CPU count when requeueing: `--resume` continues only a run
-# with the same chunk size, which follows the thread count unless `--chunk` is given.
+# (SLURM_CPUS_PER_TASK); a requeued task may land on a node of another size: the chunk size
+# that `--resume` compares does not depend on the thread count.
 # EDFJ_MC: the edfj-mc binary (default: edfj-mc on PATH); sbatch passes it from the submitting
 # environment (unless --export says otherwise).
 #SBATCH --job-name=edfj-mc

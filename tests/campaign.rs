@@ -293,7 +293,8 @@ fn killed_run_resumes_without_recomputing_finished_chunks() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let partial = out.join(".partial");
+    // The finished chunks live in the work directory beside the output.
+    let partial = dir.path().join(".killed.partial");
     let start = std::time::Instant::now();
     let done = |p: &Path| {
         std::fs::read_dir(p)

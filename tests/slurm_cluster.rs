@@ -317,6 +317,11 @@ fn shard_dir(root: &Path, s: usize) -> PathBuf {
     root.join(format!("shard-{s:04}"))
 }
 
+/// The work directory of shard `s` (its progress and finished chunks, beside the output).
+fn work_dir(root: &Path, s: usize) -> PathBuf {
+    root.join(format!(".shard-{s:04}.partial"))
+}
+
 /// The record of array task `s` among `jobs`.
 fn task<'a>(jobs: &'a [Job], array: &str, s: usize) -> &'a Job {
     jobs.iter()
@@ -406,7 +411,7 @@ fn a_task_requeued_while_running_resumes_and_the_merge_is_unchanged() {
     let root = cluster.dir.path().join("campaign");
     let (array, merge) = cluster.submit(&root);
     // Catch task 1 after its first chunk and before its last (of 6).
-    let partial = shard_dir(&root, 1).join(".partial");
+    let partial = work_dir(&root, 1);
     let start = Instant::now();
     while !std::fs::read_dir(&partial).is_ok_and(|d| {
         d.flatten()
@@ -457,7 +462,7 @@ fn a_failing_task_shows_in_sacct_and_the_merge_writes_nothing() {
     };
     let root = cluster.dir.path().join("campaign");
     // Task 2's output holds an interrupted run that is not one of this campaign's: exit 2.
-    let bad = shard_dir(&root, 2).join(".partial");
+    let bad = work_dir(&root, 2);
     std::fs::create_dir_all(&bad).unwrap();
     std::fs::write(bad.join("progress.json"), "{}").unwrap();
     let (array, merge) = cluster.submit(&root);
@@ -487,7 +492,7 @@ fn a_failing_task_shows_in_sacct_and_the_merge_writes_nothing() {
     // The README's recovery: remove the cause, requeue the task (it keeps the array's shard
     // count, a new --array=2 submission would not), merge.
     reference();
-    std::fs::remove_dir_all(shard_dir(&root, 2)).unwrap();
+    std::fs::remove_dir_all(work_dir(&root, 2)).unwrap();
     cluster.query("scontrol", &["requeue", &format!("{array}_2")]);
     let jobs = cluster.wait_ended(&[&array], LIMIT);
     assert_eq!(task(&jobs, &array, 2).get("JobState"), "COMPLETED");

@@ -26,7 +26,7 @@ use crate::metric::{column_names, Metric, MetricColumn};
 use crate::report::histplot::{self, HistogramPlot, ScatterPlot};
 use crate::report::html::{self, Figure, ReportData, RunInfo};
 use crate::report::number::fmt_value;
-use crate::report::output::Staged;
+use crate::report::output::{fault, Staged};
 use crate::report::summary::{ColumnStats, Headline, PassRate, SpecThreshold, Summary, WorstPlant};
 use crate::scenario::schema;
 use crate::stats::{self, Histogram, MetricSummary, Sensitivity};
@@ -61,6 +61,7 @@ pub fn aggregate(
     let spec = c.plan.spec();
     let params = c.plan.columns();
     let streamed = stream(stage, inputs, &params, &range, spec)?;
+    fault::point("after-plants-csv");
     let cols = &streamed.columns;
     let n = range.len();
     let (metrics, histograms) = column_statistics(stage, cols, spec, n)?;
@@ -152,6 +153,7 @@ fn stream(
 ) -> Result<Streamed, CampaignError> {
     let header = table::header(params);
     let plants_path = stage.path("plants.csv");
+    fault::io("stage").map_err(io(&plants_path))?;
     let mut out = BufWriter::new(std::fs::File::create(&plants_path).map_err(io(&plants_path))?);
     writeln!(out, "{header}").map_err(io(&plants_path))?;
     let mut s = Streamed {
@@ -176,6 +178,7 @@ fn stream(
                 CampaignError::Mismatch(format!("{} line {}: {e}", input.path.display(), ln + 1))
             })?;
             check_plant(&row, expected, range, &input.path)?;
+            check_row(&row, spec, &input.path)?;
             expected += 1;
             out.write_all(line.as_bytes())
                 .and_then(|_| out.write_all(b"\n"))
@@ -250,6 +253,42 @@ fn check_plant(
         return Err(CampaignError::Mismatch(format!(
             "plant {} is outside the campaign's plants {}..{}",
             row.plant, range.start, range.end
+        )));
+    }
+    Ok(())
+}
+
+/// A row must be consistent: a diverged plant has a divergence time and no metrics, any
+/// other plant has no divergence time, and `pass` is what its metrics and the spec give.
+fn check_row(row: &Row, spec: &Spec, path: &Path) -> Result<(), CampaignError> {
+    let bad = |why: String| {
+        CampaignError::Mismatch(format!(
+            "{}: plant {}: {why}; the file was not written by edfj-mc or was edited",
+            path.display(),
+            row.plant
+        ))
+    };
+    if row.diverged && row.metrics.iter().any(|v| !v.is_nan()) {
+        return Err(bad("marked diverged but it has metrics".into()));
+    }
+    if row.diverged != row.t_diverged.is_some() {
+        return Err(bad(format!(
+            "diverged = {} but t_diverged is {}",
+            row.diverged,
+            if row.t_diverged.is_some() {
+                "set"
+            } else {
+                "blank"
+            }
+        )));
+    }
+    let expected = (!spec.is_empty()).then(|| spec.passes_columns(&row.metrics, row.diverged));
+    if row.pass != expected {
+        let word = |p: Option<bool>| p.map_or("blank".to_string(), |b| b.to_string());
+        return Err(bad(format!(
+            "pass is {}, but its metrics and the scenario's [spec] give {}",
+            word(row.pass),
+            word(expected)
         )));
     }
     Ok(())

@@ -1,18 +1,26 @@
 //! The campaign engine (`run`): sample → simulate a chunk on a backend → write the chunk →
-//! aggregate.
+//! aggregate → publish.
 //!
-//! Plants are processed in chunks of fixed size aligned to the global plant index. Each
-//! finished chunk is written atomically to `OUT/.partial/chunk-<first plant>.csv`, so a run
-//! killed at any moment can be continued with `--resume` without recomputing finished chunks.
-//! When every chunk is done, the chunks are concatenated into `plants.csv` and the
-//! aggregates (`summary.json`, `histograms/`, `report.html`) are computed from that file;
-//! everything is staged and moved into `OUT` at the end, never clobbering an earlier result
-//! unless `--force` was given. Memory is bounded by the chunk size while simulating.
+//! Plants are processed in chunks of fixed size aligned to the global plant index. The run
+//! holds its output's lock ([`OutDir`]) from start to end. Each finished chunk is written
+//! atomically to the work directory beside the output (`PARENT/.OUT.partial/chunk-<first
+//! plant>.csv`, with the run's identity in `progress.json`), so a run killed at any moment
+//! can be continued with `--resume` without recomputing finished chunks. When every chunk
+//! is done, the chunks are concatenated into `plants.csv` and the aggregates
+//! (`summary.json`, `histograms/`, `report.html`) are computed from that file in the work
+//! directory's `stage/`, which is published as `OUT` in one step (docs/guarantees.md).
+//! Memory is bounded by the chunk size while simulating.
 //!
-//! [`run`] goes through four steps: [`RunPlan::new`] (the plant range, the chunk size and
-//! the run's identity), [`prepare_output`] (what the output directory holds decides between
-//! a fresh run, a resumed one, nothing to do, or a refusal), [`compute_chunks`] and
-//! [`finish`] (aggregation, `scenario.toml`, `manifest.json`, commit).
+//! The chunk size is `--chunk`, or by default a function of the scenario and the plant
+//! range only ([`default_chunk`]; never of the thread count or the device), so that any
+//! machine can resume any run; the backend gets several chunks per call when it prefers
+//! more plants than a chunk holds.
+//!
+//! [`run`] goes through five steps: [`RunPlan::new`] (the plant range, the chunk size and
+//! the run's identity), [`prepare_output`] (under the lock, what the output and its work
+//! directory hold decides between a fresh run, a resumed one, nothing to do, or a
+//! refusal), [`validate_plants`], [`compute_chunks`] and [`finish`] (aggregation,
+//! `scenario.toml`, `manifest.json`, publish).
 
 use super::aggregate::{self, Input};
 use super::error::{io, CampaignError};
@@ -21,7 +29,8 @@ use super::shard::Shard;
 use super::{table, Campaign};
 use crate::backend::{Backend, BackendError};
 use crate::report::html::RunInfo;
-use crate::report::output::{check_writable, write_atomic, Staged, RESULT_MARKERS};
+use crate::report::output::fsops::write_atomic_at;
+use crate::report::output::{fault, OutDir, OutState, PROGRESS};
 use crate::report::summary::Headline;
 use rayon::prelude::*;
 use std::ops::Range;
@@ -64,23 +73,69 @@ pub struct RunReport {
     pub already_complete: bool,
 }
 
-/// The interrupted run's identity, in `OUT/.partial/progress.json`.
-#[derive(serde::Serialize, serde::Deserialize, PartialEq, Debug)]
-struct Progress {
+/// The interrupted run's identity, in the work directory's `progress.json`.
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone)]
+pub struct Progress {
     scenario_sha256: String,
     first_plant: usize,
     end_plant: usize,
     chunk: usize,
     backend: String,
     precision: String,
+    /// The run was started with `--force`: its result may replace an earlier one (not part
+    /// of the identity).
+    #[serde(default)]
+    replace: bool,
 }
 
-const PARTIAL: &str = ".partial";
-/// Default upper bound on the number of chunks of one run (and so of files in `.partial/`).
-pub const MAX_CHUNKS: usize = 4096;
+impl Progress {
+    /// `found` is an interrupted run of this same run.
+    fn same_run(&self, found: &Progress) -> bool {
+        self.differences(found).is_empty()
+    }
 
-fn chunk_path(partial: &Path, start: usize) -> PathBuf {
-    partial.join(format!("chunk-{start:012}.csv"))
+    /// How `found` (an interrupted run) differs from this run, in words.
+    fn differences(&self, found: &Progress) -> Vec<String> {
+        let mut d = Vec::new();
+        if found.scenario_sha256 != self.scenario_sha256 {
+            d.push(format!(
+                "it is of another scenario or other --set values (scenario sha256 {}… there, {}… here)",
+                &found.scenario_sha256[..found.scenario_sha256.len().min(12)],
+                &self.scenario_sha256[..self.scenario_sha256.len().min(12)]
+            ));
+        }
+        if (found.first_plant, found.end_plant) != (self.first_plant, self.end_plant) {
+            d.push(format!(
+                "it covers plants {}..{}, this run {}..{} (another shard or plant count)",
+                found.first_plant, found.end_plant, self.first_plant, self.end_plant
+            ));
+        }
+        if found.chunk != self.chunk {
+            d.push(format!(
+                "its chunks hold {} plants, this run's {} (pass --chunk {} to continue it)",
+                found.chunk, self.chunk, found.chunk
+            ));
+        }
+        if found.backend != self.backend || found.precision != self.precision {
+            d.push(format!(
+                "it ran on the {} backend in {}, this run on {} in {} (pass --backend {} --precision {})",
+                found.backend, found.precision, self.backend, self.precision, found.backend, found.precision
+            ));
+        }
+        d
+    }
+}
+
+/// Default upper bound on the number of chunks of one run (and so of files in the work
+/// directory).
+pub const MAX_CHUNKS: usize = 4096;
+/// Plant-steps per default chunk (about 6 s of one core).
+pub const CHUNK_PLANT_STEPS: usize = 1 << 21;
+/// Largest default chunk (plants).
+pub const MAX_CHUNK: usize = 16384;
+
+fn chunk_path(work: &Path, start: usize) -> PathBuf {
+    work.join(format!("chunk-{start:012}.csv"))
 }
 
 /// Chunks of a plant range, aligned to multiples of `chunk` in the global plant index.
@@ -95,35 +150,43 @@ pub fn chunks(range: Range<usize>, chunk: usize) -> Vec<Range<usize>> {
     out
 }
 
+/// The default chunk: a power of two near [`CHUNK_PLANT_STEPS`] / `steps` plants (at most
+/// [`MAX_CHUNK`]), and at least `plants` / [`MAX_CHUNKS`]. It depends only on the
+/// scenario's step count and the number of plants of the run: never on threads or devices.
+pub fn default_chunk(steps: usize, plants: usize) -> usize {
+    let by_work = (CHUNK_PLANT_STEPS / steps.max(1)).clamp(1, MAX_CHUNK);
+    (1usize << by_work.ilog2()).max(plants.div_ceil(MAX_CHUNKS))
+}
+
 fn count_lines(path: &Path) -> std::io::Result<usize> {
     Ok(std::fs::read(path)?.iter().filter(|&&b| b == b'\n').count())
 }
 
-/// What a run covers and where its chunks go.
+/// What a run covers and how it is cut into chunks.
 pub struct RunPlan {
     /// The shard's plants.
     pub range: Range<usize>,
-    /// Plants per chunk.
+    /// Plants per chunk (the unit of `--resume`).
     pub chunk: usize,
-    /// `OUT/.partial`.
-    partial: PathBuf,
+    /// Chunks per backend call.
+    pub per_call: usize,
     /// The run's identity, for `--resume`.
     progress: Progress,
 }
 
 impl RunPlan {
-    /// The range of `opts.shard`, and the chunk size: `opts.chunk`, else the backend's
-    /// preference, but at most [`MAX_CHUNKS`] chunk files per run.
+    /// The range of `opts.shard`, and the chunk size: `opts.chunk` (one chunk per backend
+    /// call), else [`default_chunk`] (as many chunks per call as the backend prefers).
     pub fn new(c: &Campaign, backend: &dyn Backend, opts: &RunOptions) -> RunPlan {
         let range = opts.shard.range(c.plan.plants());
         let chunk = opts
             .chunk
-            .unwrap_or_else(|| {
-                backend
-                    .preferred_chunk()
-                    .max(range.len().div_ceil(MAX_CHUNKS))
-            })
+            .unwrap_or_else(|| default_chunk(c.scenario.run.simulation.n_steps(), range.len()))
             .max(1);
+        let per_call = match opts.chunk {
+            Some(_) => 1,
+            None => backend.preferred_chunk().div_ceil(chunk).max(1),
+        };
         RunPlan {
             progress: Progress {
                 scenario_sha256: c.hash.clone(),
@@ -132,10 +195,11 @@ impl RunPlan {
                 chunk,
                 backend: backend.name().into(),
                 precision: backend.precision().name().into(),
+                replace: opts.force,
             },
             range,
             chunk,
-            partial: opts.out.join(PARTIAL),
+            per_call,
         }
     }
 }
@@ -148,7 +212,8 @@ pub fn run(
 ) -> Result<RunReport, CampaignError> {
     let start = Instant::now();
     let plan = RunPlan::new(c, backend, opts);
-    if let Some(aggregated) = prepare_output(c, &plan, opts)? {
+    let mut out = OutDir::open(&opts.out, &[&c.path])?;
+    if let Some(aggregated) = prepare_output(c, &plan, opts, &mut out)? {
         return Ok(RunReport {
             out: opts.out.clone(),
             plants: plan.range,
@@ -159,95 +224,201 @@ pub fn run(
             already_complete: true,
         });
     }
-    // Every plant of the shard is sampled and validated before any simulation.
-    plan.range
-        .clone()
-        .into_par_iter()
-        .try_for_each(|k| c.plant(k).map(|_| ()))?;
-    let (todo, resumed) = pending_chunks(&plan)?;
-    compute_chunks(c, backend, &plan, &todo, opts.progress)?;
+    validate_plants(c, plan.range.clone(), opts.progress)?;
+    let work = record_progress(&plan, &mut out)?;
+    let (todo, resumed) = pending_chunks(&plan, &work)?;
+    compute_chunks(c, backend, &plan, &work, &todo, opts.progress)?;
     let counts = ChunkCounts {
         computed: todo.len(),
         resumed,
     };
-    finish(c, backend, &plan, opts, counts, start)
+    finish(c, backend, &plan, opts, &mut out, counts, start)
 }
 
-/// Decides what to do with the output directory before any work. `Ok(Some(headline))`: the
-/// run is already complete (`--resume` on its finished output); `Ok(None)`: go on (a fresh
-/// run, or the continuation of the interrupted run found in `OUT/.partial`).
+/// What the work directory holds.
+enum Work {
+    /// No work directory, or one without `progress.json` (an interrupted stage: no
+    /// finished work).
+    Nothing,
+    /// An interrupted run.
+    Run(Progress),
+    /// A `progress.json` that cannot be read (why).
+    Unreadable(String),
+}
+
+fn read_work(out: &OutDir) -> Work {
+    let p = out.work().join(PROGRESS);
+    match std::fs::read(&p) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Work::Nothing,
+        Err(e) => Work::Unreadable(e.to_string()),
+        Ok(b) => match serde_json::from_slice(&b) {
+            Ok(p) => Work::Run(p),
+            Err(e) => Work::Unreadable(e.to_string()),
+        },
+    }
+}
+
+/// The output holds the finished result of the run `plan` describes.
+fn holds_this_result(c: &Campaign, plan: &RunPlan, out: &OutDir) -> bool {
+    Manifest::read(&out.real()).ok().is_some_and(|m| {
+        m.scenario_sha256 == c.hash
+            && m.coverage().is_some_and(|cov| {
+                cov.first_plant == plan.range.start && cov.end_plant == plan.range.end
+            })
+    })
+}
+
+/// Decides, under the output's lock and before any work, what to do with the output and
+/// its work directory. `Ok(Some(headline))`: the run is already complete (`--resume` on
+/// its finished output); `Ok(None)`: go on (a fresh run, or the continuation of the
+/// interrupted run in the work directory).
 pub fn prepare_output(
     c: &Campaign,
     plan: &RunPlan,
     opts: &RunOptions,
+    out: &mut OutDir,
 ) -> Result<Option<Headline>, CampaignError> {
-    let partial = &plan.partial;
-    if opts.resume && !opts.force && RESULT_MARKERS.iter().any(|m| opts.out.join(m).exists()) {
-        let same = Manifest::read(&opts.out).ok().is_some_and(|m| {
-            m.scenario_sha256 == c.hash
-                && m.coverage().is_some_and(|cov| {
-                    cov.first_plant == plan.range.start && cov.end_plant == plan.range.end
-                })
-        });
-        if same {
-            return aggregate::read_summary(&opts.out).map(Some);
+    let state = out.state()?;
+    let mut work = read_work(out);
+    let work_dir = out.work();
+    let results = matches!(state, OutState::Results(_));
+    let this = results && holds_this_result(c, plan, out);
+    if this && matches!(&work, Work::Run(p) if plan.progress.same_run(p)) {
+        // Left by a run killed after publishing its result.
+        out.remove_work().map_err(io(&work_dir))?;
+        work = Work::Nothing;
+    }
+    if opts.resume {
+        if let Work::Run(found) = &work {
+            return resume_checks(plan, opts, out, &state, this, found).map(|()| None);
         }
-        return Err(CampaignError::BadInput(format!(
-            "{}: holds the results of a different campaign or shard; --resume continues only the same one (use --force to overwrite)",
-            opts.out.display()
-        )));
+        if this {
+            return aggregate::read_summary(&out.real()).map(Some);
+        }
+        if results {
+            return Err(CampaignError::BadInput(format!(
+                "{}: holds the results of a different campaign or shard; --resume continues only the same one (use --force to overwrite)",
+                opts.out.display()
+            )));
+        }
     }
-    if !opts.resume || !partial.exists() {
-        // A fresh run (also `--resume` with nothing to resume, e.g. a requeued cluster job
-        // that never started): the directory must not hold results.
-        check_writable(&opts.out, opts.force)?;
-    }
-    if !partial.exists() {
-        return Ok(None);
-    }
-    if opts.force && !opts.resume {
-        std::fs::remove_dir_all(partial).map_err(io(partial))?;
-        return Ok(None);
-    }
-    if !opts.resume {
-        return Err(CampaignError::BadInput(format!(
-            "{}: holds an interrupted run; pass --resume to continue it or --force to start over",
-            opts.out.display()
-        )));
-    }
-    let found: Progress = std::fs::read(partial.join("progress.json"))
-        .ok()
-        .and_then(|b| serde_json::from_slice(&b).ok())
-        .ok_or_else(|| {
-            CampaignError::BadInput(format!(
-                "{}: interrupted run without a readable progress.json; use --force to start over",
-                partial.display()
-            ))
-        })?;
-    if found != plan.progress {
-        return Err(CampaignError::BadInput(format!(
-            "{}: the interrupted run differs from this one (it has {found:?}, this run is {:?}); use --force to start over",
-            opts.out.display(),
-            plan.progress
-        )));
+    out.check_replaceable(&state, opts.force)?;
+    match work {
+        Work::Nothing => out.clear_work(false)?,
+        _ if opts.force => out.clear_work(true)?,
+        Work::Unreadable(why) => {
+            return Err(CampaignError::BadInput(format!(
+                "{}: an interrupted run without a readable {PROGRESS} ({why}); use --force to start over",
+                work_dir.display()
+            )))
+        }
+        Work::Run(_) => {
+            return Err(CampaignError::BadInput(format!(
+                "{}: holds an interrupted run ({}); pass --resume to continue it or --force to start over",
+                opts.out.display(),
+                work_dir.display()
+            )))
+        }
     }
     Ok(None)
 }
 
-/// Records the run's identity in `OUT/.partial` and returns the chunks still to compute,
-/// with the number already finished.
-fn pending_chunks(plan: &RunPlan) -> Result<(Vec<Range<usize>>, usize), CampaignError> {
-    let partial = &plan.partial;
-    std::fs::create_dir_all(partial).map_err(io(partial))?;
-    let pj = partial.join("progress.json");
-    let text = serde_json::to_vec_pretty(&plan.progress)
-        .map_err(super::error::encode_err("progress.json"))?;
-    std::fs::write(&pj, text).map_err(io(&pj))?;
+/// `--resume` of the interrupted run `found`: it must be this run, and its result may
+/// replace what the output holds (an earlier result only when it was started with --force).
+fn resume_checks(
+    plan: &RunPlan,
+    opts: &RunOptions,
+    out: &OutDir,
+    state: &OutState,
+    this: bool,
+    found: &Progress,
+) -> Result<(), CampaignError> {
+    let d = plan.progress.differences(found);
+    if !d.is_empty() {
+        return Err(CampaignError::BadInput(format!(
+            "{}: the interrupted run in {} differs from this one: {}; use --force to start over",
+            opts.out.display(),
+            out.work().display(),
+            d.join("; ")
+        )));
+    }
+    if matches!(state, OutState::Results(_)) && !this && !found.replace {
+        return Err(CampaignError::BadInput(format!(
+            "{}: holds the results of a different campaign or shard, and the interrupted run in {} was not started with --force; use --force to start over",
+            opts.out.display(),
+            out.work().display()
+        )));
+    }
+    out.check_replaceable(state, true)?;
+    Ok(())
+}
+
+/// Plants validated per step of the pre-pass (the unit of its progress).
+const VALIDATE_BLOCK: usize = 1 << 16;
+
+/// Samples and validates every plant of `range` before any simulation (an invalid sampled
+/// plant is bad input). A long pre-pass says how long it will take and shows progress.
+pub fn validate_plants(
+    c: &Campaign,
+    range: Range<usize>,
+    progress: bool,
+) -> Result<(), CampaignError> {
+    let t0 = Instant::now();
+    let mut bar = None;
+    let mut lo = range.start;
+    while lo < range.end {
+        let hi = (lo + VALIDATE_BLOCK).min(range.end);
+        (lo..hi)
+            .into_par_iter()
+            .try_for_each(|k| c.plant(k).map(|_| ()))?;
+        if lo == range.start && hi < range.end {
+            let per_plant = t0.elapsed().as_secs_f64() / (hi - lo) as f64;
+            let estimate = per_plant * range.len() as f64;
+            if estimate > 10.0 {
+                eprintln!(
+                    "validating the {} sampled plants before simulating them takes about {}",
+                    range.len(),
+                    crate::report::number::duration_words(estimate)
+                );
+            }
+            bar = progress_bar(progress && estimate > 2.0, range.len() as u64, 0);
+        }
+        if let Some(b) = &bar {
+            b.set_position((hi - range.start) as u64);
+        }
+        lo = hi;
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    Ok(())
+}
+
+/// Creates the work directory and records the run's identity in it (atomically; a resumed
+/// run keeps the file it found).
+fn record_progress(plan: &RunPlan, out: &mut OutDir) -> Result<PathBuf, CampaignError> {
+    let work = out.create_work().map_err(io(out.work()))?;
+    let pj = work.join(PROGRESS);
+    if pj.exists() {
+        return Ok(work);
+    }
+    let text =
+        serde_json::to_vec_pretty(&plan.progress).map_err(super::error::encode_err(PROGRESS))?;
+    write_atomic_at(&pj, &text, "progress").map_err(io(&pj))?;
+    fault::point("after-progress");
+    Ok(work)
+}
+
+/// The chunks still to compute, with the number already finished.
+fn pending_chunks(
+    plan: &RunPlan,
+    work: &Path,
+) -> Result<(Vec<Range<usize>>, usize), CampaignError> {
     let all = chunks(plan.range.clone(), plan.chunk);
     let mut todo = Vec::new();
     let mut resumed = 0;
     for r in &all {
-        let p = chunk_path(partial, r.start);
+        let p = chunk_path(work, r.start);
         if p.exists() && count_lines(&p).map_err(io(&p))? == r.len() {
             resumed += 1;
         } else {
@@ -260,11 +431,13 @@ fn pending_chunks(plan: &RunPlan) -> Result<(Vec<Range<usize>>, usize), Campaign
     Ok((todo, resumed))
 }
 
-/// Simulates the chunks `todo` and writes each one atomically into `OUT/.partial`.
+/// Simulates the chunks `todo` ([`RunPlan::per_call`] per backend call) and writes each
+/// one atomically into the work directory.
 pub fn compute_chunks(
     c: &Campaign,
     backend: &dyn Backend,
     plan: &RunPlan,
+    work: &Path,
     todo: &[Range<usize>],
     progress: bool,
 ) -> Result<(), CampaignError> {
@@ -275,9 +448,12 @@ pub fn compute_chunks(
         (plan.range.len() - left) as u64,
     );
     let spec = c.plan.spec();
-    for r in todo {
-        let (values, params): (Vec<_>, Vec<_>) = r
-            .clone()
+    let mut written = 0;
+    for call in todo.chunks(plan.per_call) {
+        let plants = call.first().map_or(0, |r| r.start)..call.last().map_or(0, |r| r.end);
+        let (values, params): (Vec<_>, Vec<_>) = call
+            .iter()
+            .flat_map(|r| r.clone())
             .map(|k| c.plant(k))
             .collect::<Result<Vec<_>, _>>()?
             .into_iter()
@@ -291,15 +467,22 @@ pub fn compute_chunks(
             ))
             .into());
         }
-        let mut text = String::with_capacity(r.len() * 400);
-        for (i, k) in r.clone().enumerate() {
-            let pass = (!spec.is_empty()).then(|| spec.passes(&metrics[i]));
-            text.push_str(&table::row(k, &values[i], &metrics[i], pass));
+        let mut i = 0;
+        for r in call {
+            let mut text = String::with_capacity(r.len() * 400);
+            for k in r.clone() {
+                let pass = (!spec.is_empty()).then(|| spec.passes(&metrics[i]));
+                text.push_str(&table::row(k, &values[i], &metrics[i], pass));
+                i += 1;
+            }
+            let p = chunk_path(work, r.start);
+            written += 1;
+            write_atomic_at(&p, text.as_bytes(), &format!("chunk-{written}")).map_err(io(&p))?;
+            fault::point(&format!("after-chunk-{written}"));
         }
-        let p = chunk_path(&plan.partial, r.start);
-        write_atomic(&p, text.as_bytes()).map_err(io(&p))?;
+        debug_assert_eq!(i, plants.len());
         if let Some(b) = &bar {
-            b.inc(r.len() as u64);
+            b.inc(plants.len() as u64);
         }
     }
     if let Some(b) = bar {
@@ -318,21 +501,23 @@ pub struct ChunkCounts {
     pub resumed: usize,
 }
 
-/// Aggregates the chunks into a staged output with `scenario.toml` and `manifest.json`,
-/// moves it into place and removes `OUT/.partial`.
+/// Aggregates the chunks into a staged output with `scenario.toml` and `manifest.json`
+/// (written last), and publishes it.
 pub fn finish(
     c: &Campaign,
     backend: &dyn Backend,
     plan: &RunPlan,
     opts: &RunOptions,
+    out: &mut OutDir,
     counts: ChunkCounts,
     start: Instant,
 ) -> Result<RunReport, CampaignError> {
-    let stage = Staged::new(&opts.out).map_err(io(&opts.out))?;
+    let work = out.work();
+    let stage = out.stage().map_err(io(&work))?;
     let inputs: Vec<Input> = chunks(plan.range.clone(), plan.chunk)
         .iter()
         .map(|r| Input {
-            path: chunk_path(&plan.partial, r.start),
+            path: chunk_path(&work, r.start),
             has_header: false,
         })
         .collect();
@@ -373,8 +558,7 @@ pub fn finish(
     );
     let mp = stage.path(manifest::FILE);
     manifest.write(&mp).map_err(io(&mp))?;
-    stage.commit().map_err(io(&opts.out))?;
-    std::fs::remove_dir_all(&plan.partial).map_err(io(&plan.partial))?;
+    out.publish(stage).map_err(io(&opts.out))?;
     Ok(RunReport {
         out: opts.out.clone(),
         plants: plan.range.clone(),

@@ -1,7 +1,10 @@
 //! `merge`: the outputs of the shards of one campaign combined into the output of the whole
-//! campaign. Shards of different scenarios or sizes, missing plants and duplicates are
-//! refused; the result's `plants.csv` and `summary.json` are byte-identical to those of the
-//! unsharded run, because both are aggregated from the same rows by [`super::aggregate`].
+//! campaign. Shards of different scenarios, seeds, sizes, backends or precisions, missing
+//! plants, duplicates, and rows whose `pass` or blanks disagree with their metrics and the
+//! spec are refused; the result's `plants.csv` and `summary.json` are byte-identical to
+//! those of the unsharded run, because both are aggregated from the same rows by
+//! [`super::aggregate`]. A shard that a running process is writing is refused too (each is
+//! read under a shared lock), and the output is locked, staged and published like a run's.
 
 use super::aggregate::{self, Input};
 use super::engine::RunReport;
@@ -9,7 +12,7 @@ use super::error::{io, CampaignError};
 use super::manifest::{self, Command, Coverage, Manifest, ManifestError, MergeRecord, MergedShard};
 use super::{file_stem, Campaign};
 use crate::report::html::RunInfo;
-use crate::report::output::{check_writable, Staged};
+use crate::report::output::{read_lock, OutDir};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -24,6 +27,10 @@ struct ShardOutput {
 /// docs).
 pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<RunReport, CampaignError> {
     let start = Instant::now();
+    let _locks = dirs
+        .iter()
+        .map(|d| read_lock(d))
+        .collect::<Result<Vec<_>, _>>()?;
     let shards = read_shards(dirs)?;
     let scn_path = shards[0].dir.join("scenario.toml");
     let c = Campaign::load(&scn_path, &[])?;
@@ -33,9 +40,11 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<RunReport, Cam
             scn_path.display()
         )));
     }
-    check_writable(out, force)?;
+    let inputs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
+    let mut outdir = OutDir::open(out, &inputs)?;
+    outdir.prepare(force)?;
     let n = c.plan.plants();
-    let stage = Staged::new(out).map_err(io(out))?;
+    let stage = outdir.stage().map_err(io(outdir.work()))?;
     let inputs: Vec<Input> = shards
         .iter()
         .map(|s| Input {
@@ -87,7 +96,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<RunReport, Cam
     );
     let mp = stage.path(manifest::FILE);
     manifest.write(&mp).map_err(io(&mp))?;
-    stage.commit().map_err(io(out))?;
+    outdir.publish(stage).map_err(io(out))?;
     Ok(RunReport {
         out: out.to_path_buf(),
         plants: 0..n,
@@ -127,27 +136,47 @@ fn read_shards(dirs: &[PathBuf]) -> Result<Vec<ShardOutput>, CampaignError> {
     }
     let first = &shards[0];
     for s in &shards[1..] {
-        if s.manifest.scenario_sha256 != first.manifest.scenario_sha256 {
-            return Err(CampaignError::Mismatch(format!(
-                "{} and {} are shards of different scenarios (sha256 {:?} vs {:?})",
-                first.dir.display(),
-                s.dir.display(),
-                first.manifest.scenario_sha256,
-                s.manifest.scenario_sha256
-            )));
-        }
-        if s.coverage.plants_total != first.coverage.plants_total {
-            return Err(CampaignError::Mismatch(format!(
-                "{} and {} are shards of campaigns of different sizes ({} vs {} plants)",
-                first.dir.display(),
-                s.dir.display(),
-                first.coverage.plants_total,
-                s.coverage.plants_total
-            )));
-        }
+        check_same_campaign(first, s)?;
     }
     shards.sort_by_key(|s| s.coverage.first_plant);
     Ok(shards)
+}
+
+/// Refuses shards `a` and `b` of different campaigns, or computed differently.
+fn check_same_campaign(a: &ShardOutput, b: &ShardOutput) -> Result<(), CampaignError> {
+    let differ = |what: &str, x: &dyn std::fmt::Display, y: &dyn std::fmt::Display| {
+        CampaignError::Mismatch(format!(
+            "{} and {} are shards of {what} ({x} vs {y}); merge only the shards of one run of one campaign",
+            a.dir.display(),
+            b.dir.display()
+        ))
+    };
+    let (ma, mb) = (&a.manifest, &b.manifest);
+    let (ca, cb) = (&a.coverage, &b.coverage);
+    if ma.scenario_sha256 != mb.scenario_sha256 {
+        return Err(differ(
+            "different scenarios (scenario sha256)",
+            &ma.scenario_sha256,
+            &mb.scenario_sha256,
+        ));
+    }
+    if ca.seed != cb.seed {
+        return Err(differ("campaigns of different seeds", &ca.seed, &cb.seed));
+    }
+    if ca.plants_total != cb.plants_total {
+        return Err(differ(
+            "campaigns of different sizes (plants)",
+            &ca.plants_total,
+            &cb.plants_total,
+        ));
+    }
+    if ma.backend != mb.backend {
+        return Err(differ("different backends", &ma.backend, &mb.backend));
+    }
+    if ma.precision != mb.precision {
+        return Err(differ("different precisions", &ma.precision, &mb.precision));
+    }
+    Ok(())
 }
 
 /// A manifest field of every shard, consecutive repeats dropped, `; ` separated.

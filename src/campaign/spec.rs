@@ -6,7 +6,7 @@
 //! passes when it did not diverge and every bounded value is ≤ its threshold (a NaN
 //! value fails).
 
-use crate::metric::{Metric, MetricColumn, JOINTS};
+use crate::metric::{ColumnValues, Metric, MetricColumn, JOINTS};
 use crate::scenario::load::as_number;
 use crate::scenario::ScenarioError;
 use crate::sim::metrics::RunMetrics;
@@ -138,6 +138,15 @@ impl Spec {
     /// The plant did not diverge and every threshold holds.
     pub fn passes(&self, m: &RunMetrics) -> bool {
         !m.diverged && self.thresholds.iter().all(|t| t.holds(m))
+    }
+
+    /// [`passes`](Self::passes) for metric column values (a plants.csv row; NaN fails).
+    pub fn passes_columns(&self, values: &ColumnValues, diverged: bool) -> bool {
+        !diverged
+            && self
+                .thresholds
+                .iter()
+                .all(|t| t.columns().all(|c| values[c.index()] <= t.limit))
     }
 }
 

@@ -283,13 +283,7 @@ fn header(h: &mut String, data: &ReportData) {
 }
 
 fn format_duration(s: f64) -> String {
-    if s < 60.0 {
-        format!("{} s", fmt_value(s))
-    } else if s < 3600.0 {
-        format!("{} min {:.0} s", (s / 60.0).floor(), s % 60.0)
-    } else {
-        format!("{} h {:.0} min", (s / 3600.0).floor(), (s % 3600.0) / 60.0)
-    }
+    crate::report::number::duration_words(s)
 }
 
 fn verdict(h: &mut String, d: &ReportData) {
@@ -326,7 +320,13 @@ fn verdict(h: &mut String, d: &ReportData) {
                 if fails == 0 { "ok" } else { "bad" }
             );
         }
-        _ => {
+        Some(_) => {
+            h.push_str(
+                "<div class=\"card\" id=\"pass-rate\"><div class=\"label\">pass rate against spec</div>\
+                 <div class=\"big\">—</div><div class=\"sub\">no plants in this output (an empty shard)</div></div>\n",
+            );
+        }
+        None => {
             h.push_str(
                 "<div class=\"card\" id=\"pass-rate\"><div class=\"label\">pass rate against spec</div>\
                  <div class=\"big\">—</div><div class=\"sub\">the scenario has no [spec] thresholds</div></div>\n",
@@ -537,7 +537,11 @@ fn worst_section(h: &mut String, d: &Summary) {
     h.push_str("</tr>\n<tr><td class=\"l\">diverged</td>");
     for r in rows {
         if r.diverged {
-            h.push_str("<td class=\"over\">yes</td>");
+            let _ = write!(
+                h,
+                "<td class=\"over\">diverged at t = {} s</td>",
+                num(r.t_diverged)
+            );
         } else {
             h.push_str("<td>no</td>");
         }
@@ -556,6 +560,11 @@ fn worst_section(h: &mut String, d: &Summary) {
             .and_then(|m| m.limit);
         let _ = write!(h, "<tr><td class=\"l\">{}</td>", escape(&column.name()));
         for r in rows {
+            if r.diverged {
+                // A trajectory cut short has no metrics (its time is in the row above).
+                h.push_str("<td class=\"nan\">—</td>");
+                continue;
+            }
             let v = r.metrics.get(i).and_then(|m| m.1).unwrap_or(f64::NAN);
             let class = if matches!(limit, Some(l) if v.is_finite() && v > l) {
                 " class=\"over\""

@@ -32,6 +32,19 @@ fn trim_zeros(s: &str) -> &str {
     }
 }
 
+/// A duration in words: `12 s`, `3 min 20 s`, `2 h 5 min`, `6.2 days`.
+pub fn duration_words(s: f64) -> String {
+    if s < 60.0 {
+        format!("{} s", fmt_value(s))
+    } else if s < 3600.0 {
+        format!("{} min {:.0} s", (s / 60.0).floor(), s % 60.0)
+    } else if s < 86400.0 {
+        format!("{} h {:.0} min", (s / 3600.0).floor(), (s % 3600.0) / 60.0)
+    } else {
+        format!("{} days", fmt_value(s / 86400.0))
+    }
+}
+
 /// Tick labels for an axis spanning [lo, hi]: enough decimals to tell ticks apart
 /// (ticks are about a tenth of the span apart), scientific notation for very large or very
 /// small magnitudes, and 0 for values that are zero up to round-off.

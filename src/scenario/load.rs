@@ -175,9 +175,13 @@ fn simulation(root: &toml::Table) -> Result<SimParams, ScenarioError> {
         ));
     }
     if s.n_steps() > (1 << 24) {
+        // t_end/dt itself: n_steps saturates for a tiny dt.
         return Err(ScenarioError::new(
             "simulation.dt",
-            format!("{} steps exceed the limit of 2^24", s.n_steps()),
+            format!(
+                "t_end/dt = {:.3e} steps exceed the limit of 2^24 = 16777216",
+                s.t_end / s.dt
+            ),
         ));
     }
     Ok(s)

@@ -16,9 +16,38 @@ use crate::report::output::Staged;
 use crate::report::{figures, trajectory};
 use crate::sim::run::RunOutput;
 
+/// At most this many CPU threads per core (`--threads`).
+pub const THREADS_PER_CORE: usize = 4;
+
+/// Refuses a `--threads` above [`THREADS_PER_CORE`] × the cores this process may use.
+pub fn check_threads(threads: usize) -> Result<(), CliError> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if threads > THREADS_PER_CORE * cores {
+        return Err(CliError::BadInput(format!(
+            "--threads {threads}: at most {} on this machine ({THREADS_PER_CORE} per core, {cores} cores); 0 means one per core",
+            THREADS_PER_CORE * cores
+        )));
+    }
+    Ok(())
+}
+
 /// Builds the backend a command asked for. `auto` takes a hardware GPU when there is one
 /// and the CPU otherwise (a CPU Vulkan device such as lavapipe is never chosen by `auto`).
+/// `--threads` is bounded ([`check_threads`]); an `--adapter` that names no adapter is bad
+/// input.
 pub fn select_backend(a: &BackendArgs) -> Result<Box<dyn Backend>, CliError> {
+    check_threads(a.threads)?;
+    select_backend_unchecked(a).map_err(|e| match e {
+        CliError::Backend(crate::backend::BackendError::NoAdapter(msg))
+            if a.adapter.is_some() && msg.starts_with("no adapter name contains") =>
+        {
+            CliError::BadInput(format!("--adapter: {msg}"))
+        }
+        e => e,
+    })
+}
+
+fn select_backend_unchecked(a: &BackendArgs) -> Result<Box<dyn Backend>, CliError> {
     let precision: Option<Precision> = a.precision.map(Precision::from);
     match a.backend {
         BackendKind::Cpu => Ok(Box::new(CpuBackend::new(

@@ -9,7 +9,7 @@ use crate::campaign::Campaign;
 use crate::cli::args::{BackendArgs, BackendKind, ReplayArgs};
 use crate::cli::error::{io_err, CliError};
 use crate::metric::column_values;
-use crate::report::output::{check_writable, Staged};
+use crate::report::output::OutDir;
 use crate::report::trajectory;
 use crate::sim::metrics::RunMetrics;
 use std::io::BufRead;
@@ -37,7 +37,8 @@ pub fn run(a: ReplayArgs) -> Result<(), CliError> {
         ));
     }
     let stored = stored_row(&a.campaign, a.plant, campaign.plan.columns().len())?;
-    check_writable(&a.out, a.force)?;
+    let mut outdir = OutDir::open(&a.out, &[&a.campaign])?;
+    outdir.prepare(a.force)?;
     let (values, params) = campaign.plant(a.plant)?;
     if values != stored.params {
         return Err(CliError::Failed(format!(
@@ -51,7 +52,7 @@ pub fn run(a: ReplayArgs) -> Result<(), CliError> {
         .unwrap_or_else(|| trajectory::default_trace_every(params.simulation.dt));
     let out = backend.simulate_traced(&params, every)?;
 
-    let stage = Staged::new(&a.out).map_err(io_err(&a.out))?;
+    let stage = outdir.stage().map_err(io_err(outdir.work()))?;
     let device = backend.device();
     let title = format!("{}, plant {}", campaign.name, a.plant);
     super::write_traced_run(&stage, &out, backend.as_ref(), &device, &title)?;
@@ -77,7 +78,7 @@ pub fn run(a: ReplayArgs) -> Result<(), CliError> {
     );
     let p = stage.path(manifest::FILE);
     manifest.write(&p).map_err(io_err(&p))?;
-    let dir = stage.commit().map_err(io_err(&a.out))?;
+    let dir = outdir.publish(stage).map_err(io_err(&a.out))?;
     println!(
         "replayed plant {} of {} on {} {}",
         a.plant,

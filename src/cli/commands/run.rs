@@ -88,6 +88,10 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
 /// Prints the pass rate and divergence count.
 pub fn print_headline(a: &crate::report::summary::Headline) {
     println!("  diverged: {} of {}", a.diverged, a.plants);
+    if a.plants == 0 {
+        println!("  no plants in this output (an empty shard): no pass rate");
+        return;
+    }
     if let Some(s) = &a.spec {
         let keys: Vec<String> = s
             .thresholds

@@ -6,7 +6,7 @@ use crate::campaign::{file_stem, scenario_hash, scenario_text};
 use crate::cli::args::SimulateArgs;
 use crate::cli::error::{io_err, CliError};
 use crate::metric::Metric;
-use crate::report::output::{check_writable, Staged};
+use crate::report::output::OutDir;
 use crate::report::trajectory;
 use crate::scenario::load_file;
 use std::time::Instant;
@@ -19,7 +19,8 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
             "--trace-every: must be at least 1".into(),
         ));
     }
-    check_writable(&a.out, a.force)?;
+    let mut outdir = OutDir::open(&a.out, &[&a.scenario.scenario])?;
+    outdir.prepare(a.force)?;
     let backend = select_backend(&a.backend)?;
     let p = &scn.run;
     let every = a
@@ -30,7 +31,7 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
     let out = backend.simulate_traced(p, every)?;
     let wall = start.elapsed().as_secs_f64();
 
-    let stage = Staged::new(&a.out).map_err(io_err(&a.out))?;
+    let stage = outdir.stage().map_err(io_err(outdir.work()))?;
     let device = backend.device();
     let title = file_stem(&a.scenario.scenario).unwrap_or_default();
     super::write_traced_run(&stage, &out, backend.as_ref(), &device, &title)?;
@@ -52,7 +53,7 @@ pub fn run(a: SimulateArgs) -> Result<(), CliError> {
     );
     let path = stage.path(manifest::FILE);
     manifest.write(&path).map_err(io_err(&path))?;
-    let dir = stage.commit().map_err(io_err(&a.out))?;
+    let dir = outdir.publish(stage).map_err(io_err(&a.out))?;
 
     let m = &out.metrics;
     println!(

@@ -1,0 +1,112 @@
+//! File-system steps that are atomic: writing a file (temporary + rename), swapping two
+//! directories (`renameat2(RENAME_EXCHANGE)` on Linux), and flushing a directory entry.
+
+use super::fault;
+use std::io::{self, Write};
+use std::path::Path;
+
+/// Writes `bytes` to `path` atomically: to a temporary file in the same directory
+/// (`name.ext.tmp`), flushed to disk, then renamed over `path`. A failure (a full disk)
+/// removes the temporary file and leaves `path` as it was.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    let tmp = path.with_extension(format!(
+        "{}.tmp",
+        path.extension()
+            .map(|e| e.to_string_lossy().to_string())
+            .unwrap_or_default()
+    ));
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    std::fs::rename(&tmp, path)
+}
+
+/// [`write_atomic`], failing with ENOSPC when `EDFJ_FAULT` lists `enospc-at-{fault_name}`.
+pub fn write_atomic_at(path: &Path, bytes: &[u8], fault_name: &str) -> io::Result<()> {
+    fault::io(fault_name)?;
+    write_atomic(path, bytes)
+}
+
+/// Swaps `a` and `b` (both must exist) in one step. `Ok(false)` when the file system or
+/// the kernel cannot (then nothing changed).
+pub fn exchange(a: &Path, b: &Path) -> io::Result<bool> {
+    if fault::armed("no-exchange") {
+        return Ok(false);
+    }
+    exchange_impl(a, b)
+}
+
+#[cfg(target_os = "linux")]
+fn exchange_impl(a: &Path, b: &Path) -> io::Result<bool> {
+    use std::ffi::CString;
+    use std::os::unix::ffi::OsStrExt;
+    let ca = CString::new(a.as_os_str().as_bytes())?;
+    let cb = CString::new(b.as_os_str().as_bytes())?;
+    // SAFETY: both paths are NUL-terminated strings that outlive the call.
+    let r = unsafe {
+        libc::syscall(
+            libc::SYS_renameat2,
+            libc::AT_FDCWD,
+            ca.as_ptr(),
+            libc::AT_FDCWD,
+            cb.as_ptr(),
+            libc::RENAME_EXCHANGE,
+        )
+    };
+    if r == 0 {
+        return Ok(true);
+    }
+    let e = io::Error::last_os_error();
+    match e.raw_os_error() {
+        Some(libc::EINVAL) | Some(libc::ENOSYS) | Some(libc::EOPNOTSUPP) => Ok(false),
+        _ => Err(e),
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn exchange_impl(_: &Path, _: &Path) -> io::Result<bool> {
+    Ok(false)
+}
+
+/// Flushes the entries of directory `dir` (after a rename in it) to disk.
+pub fn sync_dir(dir: &Path) -> io::Result<()> {
+    std::fs::File::open(dir)?.sync_all()
+}
+
+/// Removes `p` (a file or a directory tree) if it exists. A tree with read-only
+/// directories in it (an earlier output someone made read-only) is made writable by its
+/// owner first.
+pub fn remove_any(p: &Path) -> io::Result<()> {
+    match std::fs::symlink_metadata(p) {
+        Ok(m) if m.is_dir() => std::fs::remove_dir_all(p).or_else(|e| {
+            if e.kind() != io::ErrorKind::PermissionDenied {
+                return Err(e);
+            }
+            let _ = make_dirs_writable(p);
+            std::fs::remove_dir_all(p)
+        }),
+        Ok(_) => std::fs::remove_file(p),
+        Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(e),
+    }
+}
+
+fn make_dirs_writable(dir: &Path) -> io::Result<()> {
+    use std::os::unix::fs::PermissionsExt;
+    let mut perm = std::fs::metadata(dir)?.permissions();
+    perm.set_mode(perm.mode() | 0o700);
+    std::fs::set_permissions(dir, perm)?;
+    for e in std::fs::read_dir(dir)? {
+        let e = e?;
+        if e.file_type()?.is_dir() {
+            make_dirs_writable(&e.path())?;
+        }
+    }
+    Ok(())
+}
