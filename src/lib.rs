@@ -12,6 +12,7 @@
 //! - [`scenario`]: scenario files, validation with key paths, `--set` overrides.
 //! - [`campaign`]: `[uncertainty]`, `[sampling]` and `[spec]`: which plants a campaign runs.
 //! - [`report`]: CSV, JSON and figures.
+//! - [`search`]: worst-case search and the robustness margin.
 //! - [`validate`]: the GPU against the CPU reference, with named tolerances.
 //! - [`bench`]: plant-steps per second of a backend.
 
@@ -26,6 +27,7 @@ pub mod model;
 pub mod real;
 pub mod report;
 pub mod scenario;
+pub mod search;
 pub mod sim;
 pub mod stats;
 pub mod validate;

@@ -45,6 +45,10 @@ pub enum Command {
     Simulate(SimulateRecord),
     /// `edfj-mc replay`: one plant of a campaign again, with its trajectory.
     Replay(ReplayRecord),
+    /// `edfj-mc worst`: a worst-case search (its plants are in `evaluations.csv`).
+    Worst(SearchRecord),
+    /// `edfj-mc margin`: the uncertainty scale k by bisection of worst-case searches.
+    Margin(SearchRecord),
 }
 
 /// Which plants of which campaign an output covers (`run` and `merge`).
@@ -141,6 +145,23 @@ pub struct ReplayRecord {
     pub max_relative_difference: f64,
 }
 
+/// What `worst` and `margin` record.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SearchRecord {
+    /// The scenario file, as given.
+    pub scenario: String,
+    /// The search seed.
+    pub seed: u64,
+    /// The objective (`margin` or a metric column).
+    pub objective: String,
+    /// The budget (plants; for `margin`, of each search).
+    pub budget: usize,
+    /// Plants simulated.
+    pub evaluations: usize,
+    /// Wall time (s).
+    pub wall_time_s: f64,
+}
+
 /// A manifest that cannot be read.
 #[derive(Debug, thiserror::Error)]
 pub enum ManifestError {
@@ -177,7 +198,9 @@ impl Manifest {
         match &self.command {
             Command::Run(r) => Some(&r.coverage),
             Command::Merge(m) => Some(&m.coverage),
-            Command::Simulate(_) | Command::Replay(_) => None,
+            Command::Simulate(_) | Command::Replay(_) | Command::Worst(_) | Command::Margin(_) => {
+                None
+            }
         }
     }
 

@@ -24,8 +24,12 @@ pub enum Command {
     Run(RunArgs),
     /// Combine the outputs of the shards of one campaign.
     Merge(MergeArgs),
-    /// Re-simulate one plant of a campaign with its full trajectory and figures.
+    /// Re-simulate one plant of a campaign (or of a worst-case search) with its trajectory.
     Replay(ReplayArgs),
+    /// Search the [uncertainty] box for the plant that breaks the spec worst.
+    Worst(WorstArgs),
+    /// The largest scale k of the declared uncertainty with no failing plant found.
+    Margin(MarginArgs),
     /// Run the same plants on the CPU and the GPU; non-zero exit on a mismatch.
     Validate(ValidateArgs),
     /// Plant-steps per second of each backend.
@@ -235,4 +239,68 @@ pub struct ValidateArgs {
     /// Worst plants to print.
     #[arg(long, default_value_t = 5)]
     pub show: usize,
+}
+
+/// Flags shared by `worst` and `margin`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct SearchArgs {
+    /// Seed of the search (default: the scenario's [sampling] seed, else 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Tail probability Q cut from each unbounded side (normal, lognormal) of the box.
+    #[arg(long, default_value_t = 1e-3)]
+    pub tail: f64,
+    /// First CMA-ES population (default: max(4 + ⌊3 ln d⌋, ⌊budget/64⌋)).
+    #[arg(long)]
+    pub population: Option<usize>,
+    /// Overwrite an output directory that already holds results.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `edfj-mc worst`.
+#[derive(clap::Args, Debug)]
+pub struct WorstArgs {
+    /// Scenario and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Plants to simulate at most.
+    #[arg(long, default_value_t = 1024)]
+    pub budget: usize,
+    /// `margin` (the spec margin, minimised), a metric column such as `e_ult_3` or a metric
+    /// such as `e_ult` (its largest joint), maximised.
+    #[arg(long, default_value = "margin")]
+    pub objective: String,
+    /// Search flags.
+    #[command(flatten)]
+    pub search: SearchArgs,
+    /// Backend selection.
+    #[command(flatten)]
+    pub backend: BackendArgs,
+}
+
+/// `edfj-mc margin`.
+#[derive(clap::Args, Debug)]
+pub struct MarginArgs {
+    /// Scenario and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Plants to simulate at most in each level's search.
+    #[arg(long, default_value_t = 512)]
+    pub budget: usize,
+    /// Stop when k_fail/k_pass ≤ 1 + TOL.
+    #[arg(long, default_value_t = 0.05)]
+    pub tol: f64,
+    /// Search flags.
+    #[command(flatten)]
+    pub search: SearchArgs,
+    /// Backend selection.
+    #[command(flatten)]
+    pub backend: BackendArgs,
 }

@@ -15,6 +15,8 @@ pub fn run(cli: args::Cli) -> Result<(), CliError> {
         args::Command::Run(a) => commands::run::run(a),
         args::Command::Merge(a) => commands::merge::run(a),
         args::Command::Replay(a) => commands::replay::run(a),
+        args::Command::Worst(a) => commands::worst::run(a),
+        args::Command::Margin(a) => commands::margin::run(a),
         args::Command::Validate(a) => commands::validate::run(a),
         args::Command::Bench(a) => commands::bench::run(a),
     }

@@ -122,7 +122,8 @@ fn anchor(prefix: &str, title: &str) -> String {
     format!("{prefix}-{slug}")
 }
 
-const CSS: &str = r#"
+/// The page style, shared by every report page.
+pub const CSS: &str = r#"
 :root { --ink:#1d232b; --muted:#5b6672; --line:#d8dde3; --bg:#f6f7f9; --ok:#1b7a3d; --bad:#b3261e; --warn:#a15c00; --accent:#3a5f9e; }
 * { box-sizing: border-box; }
 body { margin:0; font-family: "DejaVu Sans", "Segoe UI", Helvetica, Arial, sans-serif; color:var(--ink); background:var(--bg); line-height:1.45; }
@@ -164,7 +165,8 @@ details summary { cursor:pointer; color:var(--accent); margin:10px 0 6px; }
 .muted { color:var(--muted); }
 "#;
 
-const SCRIPT: &str = r#"<script>
+/// The script that records on `<body>` how many images decoded (for headless checks).
+pub const SCRIPT: &str = r#"<script>
 window.addEventListener('load', function () {
   var imgs = document.images, ok = 0;
   for (var i = 0; i < imgs.length; i++) {

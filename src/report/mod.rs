@@ -6,5 +6,6 @@ pub mod histplot;
 pub mod html;
 pub mod number;
 pub mod output;
+pub mod search;
 pub mod summary;
 pub mod trajectory;

@@ -2,11 +2,13 @@
 //! traced run (`simulate`, `replay`).
 
 pub mod bench;
+pub mod margin;
 pub mod merge;
 pub mod replay;
 pub mod run;
 pub mod simulate;
 pub mod validate;
+pub mod worst;
 
 use super::args::{BackendArgs, BackendKind};
 use crate::backend::cpu::CpuBackend;

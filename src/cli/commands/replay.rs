@@ -1,4 +1,5 @@
-//! `edfj-mc replay`: re-simulate one plant of a campaign, with its trajectory, metrics and
+//! `edfj-mc replay`: re-simulate one plant of a campaign (or one evaluation of a `worst`
+//! output, told apart by `manifest.json`'s command), with its trajectory, metrics and
 //! figures, and check its metrics against the stored ones.
 
 use super::select_backend;
@@ -9,6 +10,7 @@ use crate::campaign::Campaign;
 use crate::cli::args::{BackendArgs, BackendKind, ReplayArgs};
 use crate::cli::error::{io_err, CliError};
 use crate::metric::column_values;
+use crate::model::params::RunParams;
 use crate::report::output::{check_writable, Staged};
 use crate::report::trajectory;
 use crate::sim::metrics::RunMetrics;
@@ -23,28 +25,21 @@ pub fn run(a: ReplayArgs) -> Result<(), CliError> {
             a.campaign.display()
         ))
     })?;
-    let campaign = Campaign::load(&a.campaign.join("scenario.toml"), &[])?;
-    let n = campaign.plan.plants();
-    if a.plant >= n {
+    if let Command::Margin(_) = stored_manifest.command {
         return Err(CliError::BadInput(format!(
-            "--plant {}: the campaign has plants 0..{n}",
-            a.plant
+            "{}: a margin output; the worst plant at k_fail is in {}",
+            a.campaign.display(),
+            a.campaign.join("k_fail").display()
         )));
     }
+    let campaign = Campaign::load(&a.campaign.join("scenario.toml"), &[])?;
     if a.trace_every == Some(0) {
         return Err(CliError::BadInput(
             "--trace-every: must be at least 1".into(),
         ));
     }
-    let stored = stored_row(&a.campaign, a.plant, campaign.plan.columns().len())?;
+    let (values, params, stored) = plant_to_replay(&a, &stored_manifest, &campaign)?;
     check_writable(&a.out, a.force)?;
-    let (values, params) = campaign.plant(a.plant)?;
-    if values != stored.params {
-        return Err(CliError::Failed(format!(
-            "plant {}: the scenario samples {values:?} but plants.csv holds {:?}",
-            a.plant, stored.params
-        )));
-    }
     let backend = replay_backend(&a, &stored_manifest)?;
     let every = a
         .trace_every
@@ -102,9 +97,43 @@ pub fn run(a: ReplayArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-/// Plant `plant`'s row of `campaign/plants.csv` (an error if this output does not cover it).
-fn stored_row(campaign: &Path, plant: usize, n_params: usize) -> Result<Row, CliError> {
-    let plants_path = campaign.join("plants.csv");
+/// Plant K's values, run parameters and stored row. A campaign's plant K is sampled again
+/// from (scenario, seed, K) and must equal its `plants.csv` row; a `worst` output's plant K
+/// is evaluation K of `evaluations.csv`, whose values are written into the scenario.
+fn plant_to_replay(
+    a: &ReplayArgs,
+    manifest: &Manifest,
+    campaign: &Campaign,
+) -> Result<(Vec<f64>, RunParams, Row), CliError> {
+    let columns = campaign.plan.columns().len();
+    if let Command::Worst(_) = manifest.command {
+        let stored = stored_row(&a.campaign, "evaluations.csv", a.plant, columns)?;
+        let params = campaign
+            .plan
+            .apply(&campaign.scenario.source, &stored.params)?;
+        return Ok((stored.params.clone(), params, stored));
+    }
+    let n = campaign.plan.plants();
+    if a.plant >= n {
+        return Err(CliError::BadInput(format!(
+            "--plant {}: the campaign has plants 0..{n}",
+            a.plant
+        )));
+    }
+    let stored = stored_row(&a.campaign, "plants.csv", a.plant, columns)?;
+    let (values, params) = campaign.plant(a.plant)?;
+    if values != stored.params {
+        return Err(CliError::Failed(format!(
+            "plant {}: the scenario samples {values:?} but plants.csv holds {:?}",
+            a.plant, stored.params
+        )));
+    }
+    Ok((values, params, stored))
+}
+
+/// Plant `plant`'s row of `campaign/file` (an error if this output does not cover it).
+fn stored_row(campaign: &Path, file: &str, plant: usize, n_params: usize) -> Result<Row, CliError> {
+    let plants_path = campaign.join(file);
     let f = std::fs::File::open(&plants_path).map_err(io_err(&plants_path))?;
     let key = plant.to_string();
     for line in std::io::BufReader::new(f).lines().skip(1) {
@@ -115,8 +144,13 @@ fn stored_row(campaign: &Path, plant: usize, n_params: usize) -> Result<Row, Cli
         }
     }
     Err(CliError::BadInput(format!(
-        "{}: plant {plant} is not in this output (another shard?)",
-        plants_path.display()
+        "{}: plant {plant} is not in this output{}",
+        plants_path.display(),
+        if file == "plants.csv" {
+            " (another shard?)"
+        } else {
+            ""
+        }
     )))
 }
 
