@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::{bin, read_csv};
+use common::{bin, gpu_required, read_csv, skip_without_gpu};
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
@@ -469,4 +469,42 @@ fn bad_input_exits_2_naming_the_problem() {
         "cpu",
     ]);
     assert!(ok_out.join("worst.json").exists());
+}
+
+fn have_adapter() -> bool {
+    match edfj_mc::backend::gpu::GpuBackend::new(None) {
+        Ok(_) => true,
+        Err(e) if !gpu_required() => {
+            skip_without_gpu(&e);
+            false
+        }
+        Err(e) => panic!("EDFJ_REQUIRE_GPU is set but the GPU backend cannot start: {e}"),
+    }
+}
+
+#[test]
+fn worst_on_the_gpu_replays_exactly_there() {
+    if !have_adapter() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let w = dir.path().join("w");
+    ok(&[
+        "worst",
+        "scenarios/rare-corner.toml",
+        "--out",
+        s(&w),
+        "--budget",
+        "200",
+        "--backend",
+        "gpu",
+    ]);
+    let wj = json(&w.join("worst.json"));
+    assert_eq!(wj["worst"]["pass"], false, "{}", wj["worst"]);
+    let k = wj["worst"]["evaluation"].as_u64().unwrap().to_string();
+    let r = dir.path().join("replay");
+    ok(&["replay", s(&w), "--plant", &k, "--out", s(&r)]);
+    let m = json(&r.join("manifest.json"));
+    assert_eq!(m["backend"], "gpu", "replayed on the search's backend: {m}");
+    assert_eq!(m["metrics_equal_stored"], true, "{m}");
 }

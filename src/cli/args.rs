@@ -250,7 +250,7 @@ pub struct SearchArgs {
     /// Tail probability Q cut from each unbounded side (normal, lognormal) of the box.
     #[arg(long, default_value_t = 1e-3)]
     pub tail: f64,
-    /// First CMA-ES population (default: max(4 + ⌊3 ln d⌋, ⌊budget/64⌋)).
+    /// First CMA-ES population (default: max(4 + ⌊3 ln d⌋, ⌊budget/32⌋)).
     #[arg(long)]
     pub population: Option<usize>,
     /// Overwrite an output directory that already holds results.

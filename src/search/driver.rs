@@ -7,7 +7,7 @@
 //!    128 dimensions): the largest power of two ≤ N/4.
 //! 2. **IPOP-CMA-ES** ([`super::cmaes`]): the first run starts at the screen's worst point
 //!    with σ = 0.3 box widths and population λ (`--population`, default max(4 + ⌊3 ln d⌋,
-//!    ⌊N/64⌋)); each generation is one batch. A run that stops (its stop reason) is
+//!    ⌊N/32⌋)); each generation is one batch. A run that stops (its stop reason) is
 //!    restarted from a fresh pseudo-random point with twice the population, while the budget
 //!    left (less the local phase's N/8) holds a generation.
 //! 3. **Local refinement**: a compass (coordinate pattern) search from the worst point: each
@@ -139,6 +139,13 @@ impl SearchResult {
     }
 }
 
+/// The default first population for `dims` coordinates and a budget of `budget` plants:
+/// max(4 + ⌊3 ln d⌋, ⌊N/32⌋), so that large budgets make large batches (about 24
+/// generations' worth of the CMA-ES phase).
+pub fn population(dims: usize, budget: usize) -> usize {
+    default_population(dims).max(budget / 32)
+}
+
 /// How the budget is split.
 struct Plan {
     screen: usize,
@@ -149,9 +156,7 @@ struct Plan {
 impl Plan {
     fn new(opts: &SearchOptions, dims: usize) -> Result<Plan, CampaignError> {
         let n = opts.budget;
-        let lambda = opts
-            .population
-            .unwrap_or_else(|| default_population(dims).max(n / 64));
+        let lambda = opts.population.unwrap_or_else(|| population(dims, n));
         if lambda < 2 {
             return Err(CampaignError::BadInput(
                 "--population: must be at least 2".into(),

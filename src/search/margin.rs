@@ -262,7 +262,7 @@ fn search_check(c: &Campaign, opts: &MarginOptions, cap: f64) -> Result<(), Camp
     let d = c.plan.dims();
     let lambda = opts
         .population
-        .unwrap_or_else(|| super::cmaes::default_population(d).max(opts.budget / 64));
+        .unwrap_or_else(|| super::driver::population(d, opts.budget));
     if opts.budget < lambda {
         return Err(CampaignError::BadInput(format!(
             "--budget {}: below one generation of the search (population λ = {lambda} plants for {d} uncertain values)",
