@@ -138,7 +138,7 @@ pub fn render(p: &SearchPage) -> String {
     }
     h.push_str("</section>\n");
     if !p.figures.is_empty() {
-        h.push_str("<h2 id=\"figures\">Convergence</h2>\n<div class=\"figs\">\n");
+        h.push_str("<h2 id=\"figures\">Figures</h2>\n<div class=\"figs\">\n");
         for f in &p.figures {
             let b64 = base64::engine::general_purpose::STANDARD.encode(&f.png);
             let _ = writeln!(
@@ -358,6 +358,92 @@ fn draw_series(
         .border_style(BLACK.mix(0.4))
         .draw()?;
     Ok(())
+}
+
+/// What the margin figure shows: each level's worst margin against its scale k.
+#[derive(Clone, Debug)]
+pub struct LevelsPlot<'a> {
+    /// Figure title.
+    pub title: &'a str,
+    /// (k, worst margin, failed) of every level; non-finite margins are drawn at the bottom.
+    pub levels: &'a [(f64, f64, bool)],
+    /// The bracket [k_pass, k_fail], drawn as vertical lines where known.
+    pub bracket: (Option<f64>, Option<f64>),
+}
+
+/// Writes the margin figure (PNG, [`WIDTH`]×[`HEIGHT`]; k on a log axis).
+pub fn write_levels_png(plot: &LevelsPlot<'_>, path: &Path) -> Result<(), PlotError> {
+    super::font::ensure_registered();
+    let err = |e: &dyn std::fmt::Debug| PlotError::Draw {
+        path: path.display().to_string(),
+        message: format!("{e:?}"),
+    };
+    let finite: Vec<f64> = plot
+        .levels
+        .iter()
+        .map(|l| l.1)
+        .filter(|v| v.is_finite())
+        .collect();
+    let lo = finite.iter().copied().fold(0.0f64, f64::min);
+    let hi = finite.iter().copied().fold(0.0f64, f64::max);
+    let pad = 0.08 * (hi - lo).max(1e-6);
+    let (lo, hi) = (lo - pad, hi + pad);
+    // k on a log axis: x = log2 k on a linear axis, labelled with k.
+    let xs = plot.levels.iter().map(|l| l.0.max(1e-12).log2());
+    let x0 = xs.clone().fold(f64::INFINITY, f64::min);
+    let x1 = xs.fold(f64::NEG_INFINITY, f64::max);
+    let xpad = 0.08 * (x1 - x0).max(0.1);
+    let (x0, x1) = (x0 - xpad, x1 + xpad);
+    let root = BitMapBackend::new(path, (WIDTH, HEIGHT)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(plot.title, (FONT, 24))
+        .margin_top(12)
+        .margin_left(16)
+        .margin_right(28)
+        .margin_bottom(10)
+        .x_label_area_size(58)
+        .y_label_area_size(86)
+        .build_cartesian_2d(x0..x1, lo..hi)
+        .map_err(|e| err(&e))?;
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(BLACK.mix(0.12))
+        .x_desc("uncertainty scale k (log axis)")
+        .y_desc("worst spec margin found")
+        .x_labels(8)
+        .x_label_formatter(&|v| fmt_value(2f64.powf(*v)))
+        .y_label_formatter(&|v| fmt_value(*v))
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .draw()
+        .map_err(|e| err(&e))?;
+    chart
+        .draw_series(LineSeries::new(
+            [(x0, 0.0), (x1, 0.0)],
+            LIMIT.stroke_width(2),
+        ))
+        .map_err(|e| err(&e))?;
+    for k in [plot.bracket.0, plot.bracket.1].into_iter().flatten() {
+        let x = k.log2();
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(x, lo), (x, hi)],
+                6,
+                4,
+                PHASE.stroke_width(1),
+            ))
+            .map_err(|e| err(&e))?;
+    }
+    chart
+        .draw_series(plot.levels.iter().map(|&(k, m, failed)| {
+            let y = if m.is_finite() { m } else { lo };
+            let c = if failed { WORST } else { POINT };
+            Circle::new((k.max(1e-12).log2(), y), 6, c.filled())
+        }))
+        .map_err(|e| err(&e))?;
+    root.present().map_err(|e| err(&e))
 }
 
 #[cfg(test)]

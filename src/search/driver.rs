@@ -349,7 +349,7 @@ impl<'a> Evaluator<'a> {
                 "{}: worst {} = {}",
                 phase.name(),
                 self.opts.objective,
-                best.objective
+                crate::report::number::fmt_value(best.objective)
             ));
         }
         Ok(out)
@@ -503,4 +503,110 @@ fn local(ev: &mut Evaluator, last_sd: f64) -> Result<PhaseStats, CampaignError> 
         evaluations: ev.evals.len() - before,
         note: format!("compass search: {polls} polls, step {h0:.3e} → {h:.3e} box widths"),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::Precision;
+    use crate::model::params::RunParams;
+    use crate::sim::run::RunOutput;
+
+    /// A backend whose e_ult_1 is the sum of the plant's masses over their upper bounds (at
+    /// most 3, at the box's corner) and whose spec fails above 2.9: no simulation.
+    struct Analytic;
+
+    impl Backend for Analytic {
+        fn name(&self) -> &'static str {
+            "analytic"
+        }
+        fn device(&self) -> String {
+            "none".into()
+        }
+        fn precision(&self) -> Precision {
+            Precision::F64
+        }
+        fn run_chunk(&self, plants: &[RunParams]) -> Result<Vec<RunMetrics>, BackendError> {
+            Ok(plants
+                .iter()
+                .map(|p| {
+                    let m = p.actual.arm.mass;
+                    let v = m[0] / 2.25 + m[1] / 2.1 + m[2] / 3.15;
+                    RunMetrics {
+                        e_max: [0.0; 3],
+                        e_ult: [v, 0.0, 0.0],
+                        e_rms: [0.0; 3],
+                        u_max: [0.0; 3],
+                        i_max: [0.0; 3],
+                        g_hat_end: [0.0; 3],
+                        diverged: false,
+                        t_diverged: None,
+                        steps: 1,
+                    }
+                })
+                .collect())
+        }
+        fn simulate_traced(&self, _: &RunParams, _: usize) -> Result<RunOutput, BackendError> {
+            Err(BackendError::Unsupported("no traces".into()))
+        }
+    }
+
+    fn options(c: &Campaign, objective: &str, budget: usize, stop: bool) -> SearchOptions {
+        SearchOptions {
+            budget,
+            seed: 4,
+            objective: Objective::parse(objective, c.plan.spec()).unwrap(),
+            tail: 1e-3,
+            population: None,
+            stop_at_failure: stop,
+            warm: Vec::new(),
+            progress: false,
+        }
+    }
+
+    #[test]
+    fn budget_phases_determinism_and_early_ends() {
+        let sets = ["spec={ e_ult_1 = 2.9 }".to_string()];
+        let c = Campaign::load(std::path::Path::new("scenarios/paper-mc.toml"), &sets).unwrap();
+        let opts = options(&c, "e_ult_1", 600, false);
+        let r = search(&c, &Analytic, &opts).unwrap();
+        let n = r.evaluations.len();
+        assert!(n <= 600, "{n} plants for a budget of 600");
+        let by_phase: usize = r.phases.iter().map(|p| p.evaluations).sum();
+        assert_eq!(
+            by_phase, n,
+            "the phases account for every plant: {:?}",
+            r.phases
+        );
+        assert_eq!(
+            r.phases[0].evaluations, 128,
+            "screen: the largest power of two ≤ N/4"
+        );
+        let screen_best = r.evaluations[..128]
+            .iter()
+            .map(|e| e.objective)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let w = r.worst().objective;
+        assert!(
+            w > screen_best,
+            "the search improves on its screen: {w} vs {screen_best}"
+        );
+        assert!(w > 2.99, "the corner's value is 3, found {w}");
+        assert!(r.first_failure.is_some(), "values above 2.9 fail the spec");
+        let again = search(&c, &Analytic, &opts).unwrap();
+        let objectives =
+            |r: &SearchResult| -> Vec<f64> { r.evaluations.iter().map(|e| e.objective).collect() };
+        assert_eq!(objectives(&r), objectives(&again), "same seed, same search");
+        // The margin objective with stop_at_failure ends with the batch of the first failure.
+        let stop = search(&c, &Analytic, &options(&c, "margin", 600, true)).unwrap();
+        let first = stop.first_failure.expect("a failure");
+        let batch = stop.evaluations[first].batch;
+        assert!(
+            stop.evaluations.iter().all(|e| e.batch <= batch),
+            "simulated past the batch of the first failure"
+        );
+        assert!(stop.stop.contains("fails the spec"), "{}", stop.stop);
+        let e = search(&c, &Analytic, &options(&c, "e_ult_1", 5, false)).unwrap_err();
+        assert!(e.to_string().contains("below one generation"), "{e}");
+    }
 }

@@ -7,16 +7,18 @@
 //!   scenarios: `run`, `worst`, `margin` accept them);
 //! - `k_fail/`: the full search at k_fail as a `worst` output (so `replay DIR/k_fail --plant K`
 //!   re-simulates its worst plant);
-//! - `report.html`, `manifest.json` (command `margin`).
+//! - `levels.png` (each level's worst margin against k), `report.html`, `manifest.json`
+//!   (command `margin`).
 
 use super::margin::{MarginOptions, MarginResult};
 use super::output::{self, worst_plant, Context, WorstPlant, GUARANTEE};
 use crate::backend::Backend;
-use crate::campaign::error::{encode_err, io};
+use crate::campaign::error::{encode_err, file_err, io};
 use crate::campaign::manifest::{self, Command, Manifest, SearchRecord};
 use crate::campaign::{Campaign, CampaignError};
+use crate::report::html::Figure;
 use crate::report::number::fmt_value;
-use crate::report::search::{self as page, Card, Cell, SearchPage, Table};
+use crate::report::search::{self as page, Card, Cell, LevelsPlot, SearchPage, Table};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -136,8 +138,31 @@ pub fn write_outputs(
         );
     }
     write("levels.csv", &csv)?;
+    let png = dir.join("levels.png");
+    let levels: Vec<(f64, f64, bool)> = r
+        .levels
+        .iter()
+        .map(|l| (l.k, l.worst_margin, l.failed))
+        .collect();
+    page::write_levels_png(
+        &LevelsPlot {
+            title: &format!("Robustness margin: {}", c.name),
+            levels: &levels,
+            bracket: (r.k_pass, r.k_fail),
+        },
+        &png,
+    )
+    .map_err(file_err(&png))?;
+    let fig = Figure::from_png_file(
+        "levels",
+        "The worst spec margin found at each level (red: a failing plant found; blue: none), the spec boundary (margin 0) and the bracket [k_pass, k_fail] (dashed).",
+        &png,
+    )
+    .map_err(io(&png))?;
     let html = dir.join("report.html");
-    page::write(&report_page(c, backend, opts, r, wall_s), &html).map_err(io(&html))?;
+    let mut p = report_page(c, backend, opts, r, wall_s);
+    p.figures.push(fig);
+    page::write(&p, &html).map_err(io(&html))?;
     let m = Manifest::new(
         &c.hash,
         backend.name(),
