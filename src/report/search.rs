@@ -138,7 +138,10 @@ pub fn render(p: &SearchPage) -> String {
     }
     h.push_str("</section>\n");
     if !p.figures.is_empty() {
-        h.push_str("<h2 id=\"figures\">Figures</h2>\n<div class=\"figs\">\n");
+        // One figure per row, at its natural width (900 px).
+        h.push_str(
+            "<h2 id=\"figures\">Figures</h2>\n<div class=\"figs\" style=\"grid-template-columns: repeat(auto-fill, minmax(min(100%, 900px), 1fr))\">\n",
+        );
         for f in &p.figures {
             let b64 = base64::engine::general_purpose::STANDARD.encode(&f.png);
             let _ = writeln!(
@@ -169,7 +172,13 @@ fn table(h: &mut String, t: &Table) {
     }
     h.push_str("<div class=\"tablewrap\"><table>\n<tr>");
     for (i, c) in t.header.iter().enumerate() {
-        let class = if i == 0 { " class=\"l\"" } else { "" };
+        // Aligned like the column's cells.
+        let left = t
+            .rows
+            .first()
+            .and_then(|r| r.get(i))
+            .map_or(i == 0, |c| c.class == "l");
+        let class = if left { " class=\"l\"" } else { "" };
         let _ = write!(h, "<th{class}>{}</th>", escape(c));
     }
     h.push_str("</tr>\n");

@@ -19,7 +19,7 @@ use super::objective::{spec_margin, Objective};
 use crate::backend::Backend;
 use crate::campaign::error::{encode_err, file_err, io};
 use crate::campaign::manifest::{self, Command, Manifest, SearchRecord};
-use crate::campaign::{table, Campaign, CampaignError};
+use crate::campaign::{table, Campaign, CampaignError, Distribution};
 use crate::metric::{column_names, column_values, MetricColumn};
 use crate::report::html::Figure;
 use crate::report::number::fmt_value;
@@ -397,17 +397,38 @@ fn worst_table(r: &SearchResult) -> Table {
             .iter()
             .zip(&w.values)
             .zip(&w.unit)
-            .map(|((a, v), u)| {
+            .enumerate()
+            .map(|(i, ((a, v), u))| {
                 vec![
                     Cell::left(&a.column),
                     Cell::num(fmt(*v)),
                     Cell::num(fmt(a.low)),
                     Cell::num(fmt(a.high)),
                     Cell::num(format!("{u:.4}")),
-                    Cell::left(&a.distribution),
+                    Cell::left(describe(&r.space.axes()[i].dist)),
                 ]
             })
             .collect(),
+    }
+}
+
+/// A distribution for the page, its parameters at four significant digits.
+fn describe(d: &Distribution) -> String {
+    let f = fmt_value;
+    match d {
+        Distribution::Uniform { low, high } => format!("uniform({}, {})", f(*low), f(*high)),
+        Distribution::LogUniform { low, high } => format!("loguniform({}, {})", f(*low), f(*high)),
+        Distribution::Normal { mean, sd } => format!("normal(mean {}, sd {})", f(*mean), f(*sd)),
+        Distribution::LogNormal { mu, sigma } => {
+            format!("lognormal(mu {}, sigma {})", f(*mu), f(*sigma))
+        }
+        Distribution::TruncNormal(t) => format!(
+            "truncnormal(mean {}, sd {}, [{}, {}])",
+            f(t.mean),
+            f(t.sd),
+            f(t.low),
+            f(t.high)
+        ),
     }
 }
 
