@@ -508,3 +508,41 @@ fn worst_on_the_gpu_replays_exactly_there() {
     assert_eq!(m["backend"], "gpu", "replayed on the search's backend: {m}");
     assert_eq!(m["metrics_equal_stored"], true, "{m}");
 }
+
+#[test]
+fn margin_without_a_failure_stops_at_the_admissible_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = dir.path().join("m");
+    // A current bound no plant reaches: the masses' ±50 % limit k below 2.
+    ok(&[
+        "margin",
+        "scenarios/rare-corner.toml",
+        "--out",
+        s(&m),
+        "--budget",
+        "64",
+        "--set",
+        "spec.i_max_1=100.0",
+        "--backend",
+        "cpu",
+    ]);
+    let mj = json(&m.join("margin.json"));
+    assert!(mj["k_fail"].is_null(), "no failure expected: {mj}");
+    let kp = mj["k_pass"].as_f64().unwrap();
+    assert!(kp > 1.99 && kp < 2.0, "k_pass {kp}: just below the limit 2");
+    assert_eq!(mj["limit"]["entry"], "actual.mass", "{}", mj["limit"]);
+    assert!(m.join("scenario-k_pass.toml").exists());
+    assert!(!m.join("scenario-k_fail.toml").exists() && !m.join("k_fail").exists());
+    let levels: Vec<f64> = mj["levels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l["k"].as_f64().unwrap())
+        .collect();
+    assert_eq!(levels.len(), 2, "k = 1 then the limit: {levels:?}");
+    assert!(
+        mj["verdict"].as_str().unwrap().contains("admissible limit"),
+        "{}",
+        mj["verdict"]
+    );
+}
