@@ -462,3 +462,42 @@ fn campaign_report_renders_with_every_histogram_visible() {
     assert_eq!(total, Some(n_imgs), "images in the rendered DOM");
     assert_eq!(ok, Some(n_imgs), "images that decoded and have a size");
 }
+
+#[test]
+fn search_pages_render_with_their_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("margin");
+    // `margin` writes its own page and, in k_fail/, a `worst` page.
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_edfj-mc"))
+        .args(["margin", "scenarios/rare-corner.toml", "--budget", "100"])
+        .args(["--tol", "0.2", "--backend", "cpu"])
+        .args(["--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let pages = [out.join("report.html"), out.join("k_fail/report.html")];
+    for page in &pages {
+        let html = std::fs::read_to_string(page).unwrap();
+        assert_eq!(
+            html.matches("<img ").count(),
+            1,
+            "{}: one figure",
+            page.display()
+        );
+        assert!(!html.contains("http://") && !html.contains("https://"));
+    }
+    let Some(exe) = chromium_or_skip() else {
+        return;
+    };
+    for page in &pages {
+        let url = format!("file://{}", page.canonicalize().unwrap().display());
+        let (ok, total) = rendered_images(&exe, &url, dir.path());
+        assert_eq!(
+            total,
+            Some(1),
+            "{}: images in the rendered DOM",
+            page.display()
+        );
+        assert_eq!(ok, Some(1), "{}: images that decoded", page.display());
+    }
+}
