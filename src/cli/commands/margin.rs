@@ -6,7 +6,7 @@ use super::select_backend;
 use super::worst::{check_search_args, load_for_search};
 use crate::cli::args::MarginArgs;
 use crate::cli::error::{io_err, CliError};
-use crate::report::output::{check_writable, Staged};
+use crate::report::output::OutDir;
 use crate::search::margin::{margin, MarginOptions};
 use crate::search::margin_out::{verdict, write_outputs};
 use std::time::Instant;
@@ -21,7 +21,9 @@ pub fn run(a: MarginArgs) -> Result<(), CliError> {
             a.scenario.scenario.display()
         )));
     }
-    check_writable(&a.out, a.search.force)?;
+    // The output's lock is held from here to the publish (docs/guarantees.md).
+    let mut outdir = OutDir::open(&a.out, &[&a.scenario.scenario])?;
+    outdir.prepare(a.search.force)?;
     let backend = select_backend(&a.backend)?;
     let opts = MarginOptions {
         budget: a.budget,
@@ -44,7 +46,7 @@ pub fn run(a: MarginArgs) -> Result<(), CliError> {
     let start = Instant::now();
     let r = margin(&campaign, backend.as_ref(), &opts, &a.out)?;
     let wall = start.elapsed().as_secs_f64();
-    let stage = Staged::new(&a.out).map_err(io_err(&a.out))?;
+    let stage = outdir.stage().map_err(io_err(outdir.work()))?;
     write_outputs(
         &stage.path("."),
         &campaign,
@@ -53,7 +55,7 @@ pub fn run(a: MarginArgs) -> Result<(), CliError> {
         &r,
         wall,
     )?;
-    let dir = stage.commit().map_err(io_err(&a.out))?;
+    let dir = outdir.publish(stage).map_err(io_err(&a.out))?;
     let show = |k: Option<f64>| k.map_or("none".to_string(), |k| format!("{k}"));
     println!(
         "{} levels, {} plants in {wall:.1} s",

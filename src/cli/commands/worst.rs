@@ -6,7 +6,7 @@ use super::select_backend;
 use crate::campaign::Campaign;
 use crate::cli::args::{ScenarioArgs, SearchArgs, WorstArgs};
 use crate::cli::error::{io_err, CliError};
-use crate::report::output::{check_writable, Staged};
+use crate::report::output::OutDir;
 use crate::search::driver::{search, SearchOptions};
 use crate::search::objective::Objective;
 use crate::search::output::{write_outputs, Context};
@@ -54,7 +54,9 @@ pub fn run(a: WorstArgs) -> Result<(), CliError> {
     let campaign = load_for_search(&a.scenario)?;
     let objective =
         Objective::parse(&a.objective, campaign.plan.spec()).map_err(CliError::BadInput)?;
-    check_writable(&a.out, a.search.force)?;
+    // The output's lock is held from here to the publish (docs/guarantees.md).
+    let mut outdir = OutDir::open(&a.out, &[&a.scenario.scenario])?;
+    outdir.prepare(a.search.force)?;
     let backend = select_backend(&a.backend)?;
     let opts = SearchOptions {
         budget: a.budget,
@@ -86,9 +88,9 @@ pub fn run(a: WorstArgs) -> Result<(), CliError> {
         opts: &opts,
         wall_s: start.elapsed().as_secs_f64(),
     };
-    let stage = Staged::new(&a.out).map_err(io_err(&a.out))?;
+    let stage = outdir.stage().map_err(io_err(outdir.work()))?;
     write_outputs(&stage.path("."), &cx, &r)?;
-    let dir = stage.commit().map_err(io_err(&a.out))?;
+    let dir = outdir.publish(stage).map_err(io_err(&a.out))?;
     let w = r.worst();
     println!(
         "{} plants in {:.1} s ({} batches); the search ended: {}",
