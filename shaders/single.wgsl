@@ -12,8 +12,9 @@
 // A dispatch advances each running plant by at most disp.steps_per_dispatch samples.
 // Sample n (t_n = f32(n) * dt) is RK4's first stage: its right-hand side gives u for the
 // metrics and k1. Unless n = n_steps, stages 2..4 follow (one copy of rhs inside a
-// four-iteration stage loop, the stage coefficients chosen by the stage index), then the
-// memory update and the divergence test. Every sample is thus evaluated exactly once,
+// four-iteration stage loop, every stage updated by the same arithmetic with the stage's
+// weights chosen by the stage index: rk4::stage_sum), then the memory update and the
+// divergence test. Every sample is thus evaluated exactly once,
 // however the steps are cut into dispatches.
 
 @compute @workgroup_size(WG_SIZE)
@@ -51,28 +52,20 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let n_end = min(n + disp.steps_per_dispatch, n_steps + 1u);
     let half = 0.5 * h;
     let sixth = h / 6.0;
-    // k: the current stage's derivative; acc: k1 + 2 k2 + 2 k3.
-    var k: State;
+    // xs: the current stage's input; acc: the weighted sum of the stages so far. Only
+    // these two change inside the stage loop, and both the same way at every stage (the
+    // stage's weights are arguments, not branches): a CPU Vulkan driver executes every
+    // branch of a loop under a mask and blends every value a loop writes, so a stage loop
+    // that writes few values is what makes this kernel fast there.
+    var xs = x;
     var acc: State;
     var last = false;
     while n < n_end {
         let t = f32(n) * h;
         for (var s = 0u; s < 4u; s++) {
-            var xs = x;
-            var ts = t;
-            if s > 0u {
-                var cs = half;
-                ts = t + half;
-                if s == 3u {
-                    cs = h;
-                    ts = t + h;
-                }
-                xs = rk4_stage_input(x, cs, k).v;
-            }
-            let r = rhs(ts, xs, mu, c);
-            k = r.dx;
+            let r = rhs(t + select(select(half, h, s == 3u), 0.0, s == 0u), xs, mu, c);
             if s == 0u {
-                // MetricsAcc::sample.
+                // MetricsAcc::sample (xs = x here).
                 let e = vec3<f32>(x[OFF_Q], x[OFF_Q + 1u], x[OFF_Q + 2u])
                     - vec3<f32>(r.ref_q[0], r.ref_q[1], r.ref_q[2]);
                 let u = vec3<f32>(r.u[0], r.u[1], r.u[2]);
@@ -91,18 +84,21 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                     last = true;
                     break;
                 }
-                acc = k;
-            } else if s < 3u {
-                acc = rk4_accumulate(acc, k).v;
-            } else {
-                x = rk4_combine(x, sixth, acc, k).v;
             }
+            // rk4::STAGE_SUM_WEIGHTS: (0, 1), (1, 2), (1, 2), (1, 1); the next stage's
+            // input x + c k with c = h/2, h/2, h (unused after the last stage).
+            let st = rk4_stage(acc, select(1.0, 0.0, s == 0u),
+                select(2.0, 1.0, s == 0u || s == 3u), x, select(half, h, s >= 2u), r.dx);
+            acc = st.acc;
+            xs = st.xs;
         }
         n += 1u;
         if last {
             flag = FLAG_DONE;
             break;
         }
+        x = rk4_finish(x, sixth, acc).v;
+        xs = x;
         mu = update_memory(x, mu).mu;
         steps = n;
         if is_diverged(x, mu) {

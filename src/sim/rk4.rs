@@ -24,8 +24,29 @@ pub fn accumulate<T: Real>(acc: T, k: T) -> T {
 /// The step's result x + h/6 (acc + k4), with `acc` = k1 + 2k2 + 2k3.
 #[inline(always)]
 pub fn combine<T: Real>(x: T, sixth: T, acc: T, k4: T) -> T {
-    x + sixth * (acc + k4)
+    finish(x, sixth, acc + k4)
 }
+
+/// x + h/6 · sum, with `sum` = k1 + 2k2 + 2k3 + k4 ([`combine`] with the sum formed).
+#[inline(always)]
+pub fn finish<T: Real>(x: T, sixth: T, sum: T) -> T {
+    x + sixth * sum
+}
+
+/// The sum's update at one stage, with the stage's weights: a·acc + b·k, where
+/// (a, b) = [`STAGE_SUM_WEIGHTS`]`[stage]`. Multiplying by 0, 1 or 2 is exact, so (for a
+/// finite `acc`, up to the sign of a zero) this is exactly `k1` at the first stage,
+/// [`accumulate`] at the second and third and `acc + k4` at the last: after four stages
+/// [`finish`] gives [`combine`]'s result bit for bit. It lets a kernel that runs the
+/// stages in a loop update every stage with the same arithmetic rather than branch on
+/// the stage (a CPU Vulkan driver executes every branch of such a loop under a mask).
+#[inline(always)]
+pub fn stage_sum<T: Real>(acc: T, a: T, b: T, k: T) -> T {
+    a * acc + b * k
+}
+
+/// The weights (a, b) of [`stage_sum`] at stages 1..4.
+pub const STAGE_SUM_WEIGHTS: [(f64, f64); 4] = [(0.0, 1.0), (1.0, 2.0), (1.0, 2.0), (1.0, 1.0)];
 
 /// Work arrays of one RK4 step over `N` states.
 pub struct Rk4Scratch<T, const N: usize> {
@@ -75,5 +96,57 @@ impl<T: Real, const N: usize> Rk4Scratch<T, N> {
         for j in 0..N {
             x[j] = combine(x[j], sixth, self.acc[j], self.k[j]);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small nonlinear system, for comparing two ways of running the stages.
+    fn f<T: Real>(t: T, x: &[T; 3], dx: &mut [T; 3]) {
+        dx[0] = x[1] * t.cos() - T::c(0.3) * x[0];
+        dx[1] = -(x[0] * x[2]).sin() + T::c(1e-30) * x[1];
+        dx[2] = (x[0] - x[1]).exp() * T::c(0.01) - x[2];
+    }
+
+    /// The stages in a loop with [`stage_sum`], as the GPU kernel runs them.
+    fn step_with_stage_sum<T: Real>(t: T, h: T, x: &mut [T; 3]) {
+        let half = T::c(0.5) * h;
+        let sixth = h / T::c(6.0);
+        let (mut acc, mut xs, mut k) = ([T::zero(); 3], *x, [T::zero(); 3]);
+        for (s, &(a, b)) in STAGE_SUM_WEIGHTS.iter().enumerate() {
+            let ts = t + [T::zero(), half, half, h][s];
+            f(ts, &xs, &mut k);
+            let cs = [half, half, h, h][s];
+            for j in 0..3 {
+                acc[j] = stage_sum(acc[j], T::c(a), T::c(b), k[j]);
+                xs[j] = stage_input(x[j], cs, k[j]);
+            }
+        }
+        for j in 0..3 {
+            x[j] = finish(x[j], sixth, acc[j]);
+        }
+    }
+
+    fn compare<T: Real + PartialEq + std::fmt::Debug>() {
+        let mut a = [T::c(0.7), T::c(-1.3), T::c(2.1)];
+        let mut b = a;
+        let mut scratch = Rk4Scratch::<T, 3>::default();
+        let h = T::c(1e-2);
+        for n in 0..200 {
+            let t = T::c(n as f64) * h;
+            let mut k1 = [T::zero(); 3];
+            f(t, &a, &mut k1);
+            scratch.step(&mut |t, x, dx| f(t, x, dx), t, h, &mut a, &k1);
+            step_with_stage_sum(t, h, &mut b);
+            assert_eq!(a, b, "step {n}");
+        }
+    }
+
+    #[test]
+    fn stage_sum_in_a_loop_is_bit_identical_to_the_step() {
+        compare::<f32>();
+        compare::<f64>();
     }
 }

@@ -92,15 +92,20 @@ impl GpuContext {
                 super::kernel::WG_SIZE
             )));
         }
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        // A CPU driver's compute threads are created with the device and inherit the
+        // flush-to-zero mode set here (see fpenv.rs); the mode is restored right after.
+        let flush =
+            (info.device_type == wgpu::DeviceType::Cpu).then(super::fpenv::FlushNewThreads::new);
+        let created = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("edfj-mc"),
             required_features: wgpu::Features::empty(),
             required_limits: limits.clone(),
             experimental_features: Default::default(),
             memory_hints: wgpu::MemoryHints::Performance,
             trace: Default::default(),
-        }))
-        .map_err(|e| {
+        }));
+        drop(flush);
+        let (device, queue) = created.map_err(|e| {
             BackendError::NoAdapter(format!(
                 "cannot open a device on {}: {e}; {NO_ADAPTER_HELP}",
                 info.name

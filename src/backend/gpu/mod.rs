@@ -29,6 +29,7 @@
 
 pub mod codegen;
 pub mod context;
+pub mod fpenv;
 pub mod kernel;
 pub mod pack;
 
@@ -417,7 +418,7 @@ impl GpuBackend {
             lanes: cfg.lanes,
             n_dist: packed.n_dist,
             traced: trace.is_some(),
-            flush: self.ctx.is_cpu(),
+            flush: false && self.ctx.is_cpu(),
         };
         let kern = self.kernel(variant)?;
         let plen = param_len(packed.n_dist);

@@ -130,9 +130,56 @@ pub fn emit_initial_state_into(m: &mut Module, n_dist: usize) {
     );
 }
 
-/// The three RK4 combinations of `rk4.rs`, component by component.
-pub fn emit_rk4(m: &mut Module) {
-    emit_rk4_len(m, STATE_LEN, "");
+/// The RK4 stage update of the `N = 1` driver, component by component: `rk4_stage`
+/// ([`rk4::stage_sum`] and [`rk4::stage_input`], the same arithmetic at every stage, with
+/// the stage's weights as arguments) and `rk4_finish` ([`rk4::finish`]).
+pub fn emit_rk4_stages(m: &mut Module) {
+    let arr = |var: &str| -> Vec<Sym> {
+        (0..STATE_LEN)
+            .map(|j| Sym::input(format!("{var}[{j}u]"), format!("{var}{j}")))
+            .collect()
+    };
+    let (t, (sum, xs)) = sym::trace(|| {
+        let (acc, x, k) = (arr("acc"), arr("x"), arr("k"));
+        let (a, b, c) = (Sym::input("a", "a"), Sym::input("b", "b"), Sym::input("c", "c"));
+        let sum: Vec<Sym> = (0..STATE_LEN)
+            .map(|j| rk4::stage_sum(acc[j], a, b, k[j]))
+            .collect();
+        let xs: Vec<Sym> = (0..STATE_LEN)
+            .map(|j| rk4::stage_input(x[j], c, k[j]))
+            .collect();
+        (sum, xs)
+    });
+    m.root(
+        &t,
+        RootFn {
+            name: "rk4_stage",
+            params: "acc: State, a: f32, b: f32, x: State, c: f32, k: State",
+            out_struct: "rk4_stage_result",
+            outputs: vec![group("acc", &sum, None), group("xs", &xs, None)],
+            doc: "One RK4 stage per component: acc <- rk4::stage_sum(acc, a, b, k) and the next \
+                  stage's input rk4::stage_input(x, c, k).",
+            named_inputs: false,
+        },
+    );
+    let (t, v) = sym::trace(|| {
+        let (x, sum) = (arr("x"), arr("sum"));
+        let sixth = Sym::input("sixth", "sixth");
+        (0..STATE_LEN)
+            .map(|j| rk4::finish(x[j], sixth, sum[j]))
+            .collect::<Vec<_>>()
+    });
+    m.root(
+        &t,
+        RootFn {
+            name: "rk4_finish",
+            params: "x: State, sixth: f32, sum: State",
+            out_struct: "rk4_finish_result",
+            outputs: vec![group("v", &v, None)],
+            doc: "rk4::finish per component: x + h/6 sum.",
+            named_inputs: false,
+        },
+    );
 }
 
 /// The RK4 combinations over arrays of `len` components, named `rk4_*` or `rk4_*_{tag}`.
@@ -274,7 +321,7 @@ pub fn generate(v: Variant) -> String {
     emit_rhs(&mut m, v.n_dist, v.flush);
     emit_update_memory(&mut m, v.flush);
     emit_initial_state_into(&mut m, v.n_dist);
-    emit_rk4(&mut m);
+    emit_rk4_stages(&mut m);
     s.push_str(&m.finish());
     s.push_str(&divergence_fn());
     s.push_str(&trace_fn(v.traced));
