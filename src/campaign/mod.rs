@@ -1,10 +1,12 @@
 //! Campaign planning: which plants a Monte Carlo campaign runs (campaign.md, `[uncertainty]`,
 //! `[sampling]`, `[spec]`, Determinism and shards).
 //!
-//! [`CampaignPlan::from_scenario`] validates the three tables once; afterwards plant k's
-//! sampled values are a pure function of (scenario, seed, k) — and of the number of plants
-//! for `lhs` — and [`CampaignPlan::plant`] turns them into [`RunParams`] by writing them into
-//! a copy of the scenario's TOML tree and validating it exactly like a file.
+//! [`CampaignPlan::from_scenario`] validates the three tables once and compiles
+//! `[uncertainty]` into direct writes on the typed parameters ([`setter`]); afterwards plant
+//! k's sampled values are a pure function of (scenario, seed, k) — and of the number of
+//! plants for `lhs` — and [`CampaignPlan::plant`] writes them into a copy of the scenario's
+//! [`RunParams`] and checks them numerically; only a plant that fails a check goes through
+//! the TOML loader, for its message ([`CampaignPlan::apply`], the reference path).
 //!
 //! [`Campaign`] is a loaded scenario with its plan and hash, what `run`, `merge`, `replay` and
 //! `validate` start from.
@@ -12,6 +14,7 @@
 //! - [`distributions`]: inverse-CDF maps from u ∈ (0, 1) to values.
 //! - [`sampling`]: unit points (`random`, `lhs`, `sobol`).
 //! - [`uncertainty`]: `[uncertainty]` entries over the scenario's numeric keys.
+//! - [`setter`]: those entries compiled into writes on [`RunParams`].
 //! - [`spec`]: pass/fail thresholds.
 //! - [`shard`]: plant ranges of shards.
 //! - [`table`]: the rows of `plants.csv`.
@@ -31,6 +34,7 @@ pub mod error;
 pub mod manifest;
 pub mod merge;
 pub mod sampling;
+pub mod setter;
 pub mod shard;
 pub mod spec;
 pub mod table;
@@ -123,6 +127,9 @@ pub struct CampaignPlan {
     plants: usize,
     seed: u64,
     spec: Spec,
+    /// `[uncertainty]` compiled (`None` only if a key had no slot: then every plant takes
+    /// the loader's path).
+    setters: Option<setter::Setters>,
 }
 
 impl CampaignPlan {
@@ -143,7 +150,9 @@ impl CampaignPlan {
         let sampler = Sampler::new(method, seed, plants, dims)
             .map_err(|r| ScenarioError::new("sampling.method", r))?;
         let spec = Spec::parse(s.spec.as_ref())?;
+        let setters = setter::Setters::compile(&params, &offsets, &s.run, &s.source);
         Ok(CampaignPlan {
+            setters,
             params,
             offsets,
             sampler,
@@ -229,6 +238,12 @@ impl CampaignPlan {
     /// If k ≥ plants.
     pub fn plant(&self, s: &Scenario, k: usize) -> Result<(Vec<f64>, RunParams), ScenarioError> {
         let values = self.sample(k);
+        if let Some(setters) = &self.setters {
+            let mut run = s.run.clone();
+            if setters.apply(&mut run, &values) {
+                return Ok((values, run));
+            }
+        }
         let run = self
             .apply(&s.source, &values)
             .map_err(|e| ScenarioError::new(e.key, format!("{} (sampled plant {k})", e.reason)))?;
@@ -311,4 +326,61 @@ fn parse_sampling(t: Option<&toml::Table>) -> Result<(usize, u64, Method), Scena
         }
     };
     Ok((plants, seed, method))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CampaignPlan;
+    use crate::scenario::load::load_str;
+
+    /// The compiled writes give exactly the loader's parameters, and refuse exactly the
+    /// plants the loader refuses, over keys of every kind: per-joint and shared draws, a
+    /// [nominal] key with and without its [actual] twin in the file, [actual] keys absent
+    /// from the file, [simulation] keys that can break t_settle < t_end, a disturbance whose
+    /// t_off can precede t_on, and a width-4 controller key.
+    #[test]
+    fn compiled_writes_equal_the_loader_plant_by_plant() {
+        let sets: Vec<String> = [
+            r#"uncertainty."nominal.mass"={dist="uniform",rel=0.2}"#,
+            r#"uncertainty."nominal.length"={dist="uniform",low=0.3,high=0.5,shared=true}"#,
+            r#"uncertainty."nominal.b"={dist="uniform",rel=0.2}"#,
+            r#"uncertainty."actual.j"={dist="loguniform",low=0.02,high=0.04,shared=true}"#,
+            r#"uncertainty."nominal.j"={dist="uniform",rel=0.3}"#,
+            r#"uncertainty."controller.k"={dist="normal",mean=65.0,sd=2.0,shared=true}"#,
+            r#"uncertainty."controller.sigma"={dist="uniform",low=0.0,high=0.02}"#,
+            r#"uncertainty."simulation.t_settle"={dist="uniform",low=0.0,high=0.06}"#,
+            r#"uncertainty."disturbance.1.t_off"={dist="uniform",low=2.0,high=3.0}"#,
+            r#"uncertainty."disturbance.0.bias"={dist="truncnormal",mean=5.0,sd=2.0,low=0.0,high=9.0}"#,
+            "simulation.t_end=0.05",
+            "simulation.t_settle=0.02",
+            "sampling.plants=3000",
+            r#"sampling.method="random""#,
+        ]
+        .map(String::from)
+        .to_vec();
+        let text = include_str!("../../scenarios/paper-mc.toml");
+        let s = load_str(text, "paper-mc", &sets).unwrap();
+        let plan = CampaignPlan::from_scenario(&s).unwrap();
+        let setters = plan.setters.clone().expect("every key compiles");
+        let (mut refused, mut accepted) = (0, 0);
+        for k in 0..plan.plants() {
+            let values = plan.sample(k);
+            let mut fast = s.run.clone();
+            let fast_ok = setters.apply(&mut fast, &values);
+            let slow = plan.apply(&s.source, &values);
+            assert_eq!(fast_ok, slow.is_ok(), "plant {k}: {slow:?}");
+            match slow {
+                Ok(slow) => {
+                    assert_eq!(fast, slow, "plant {k}");
+                    accepted += 1;
+                }
+                Err(_) => refused += 1,
+            }
+            assert_eq!(plan.plant(&s, k).is_ok(), fast_ok, "plant {k}");
+        }
+        assert!(
+            refused > 100 && accepted > 100,
+            "{refused} refused, {accepted} accepted"
+        );
+    }
 }

@@ -187,6 +187,17 @@ fn simulation(root: &toml::Table) -> Result<SimParams, ScenarioError> {
     Ok(s)
 }
 
+/// The checks of [`simulation`] that relate its keys, as a predicate (for values written
+/// straight into the parameters; the loader gives the message when it fails).
+pub fn simulation_consistent(s: &SimParams) -> bool {
+    s.dt <= s.t_end && s.t_settle < s.t_end && s.n_steps() <= (1 << 24)
+}
+
+/// The check of [`disturbances`] that relates a disturbance's keys, as a predicate.
+pub fn disturbance_consistent(d: &Disturbance) -> bool {
+    d.t_off > d.t_on
+}
+
 fn nominal(root: &toml::Table) -> Result<NominalParams, ScenarioError> {
     let mut sec = Section::get(root, "nominal")?;
     let mut n = NominalParams {

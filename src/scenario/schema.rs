@@ -383,6 +383,81 @@ pub fn lookup(path: &str, run: &RunParams) -> Result<NumericKey, String> {
     }
 }
 
+/// Where the entries of a numeric key path live in [`RunParams`], for writing sampled values
+/// straight into the typed parameters (`[uncertainty]` compiled once, see
+/// `campaign::setter`).
+#[derive(Clone, Copy)]
+pub enum Slot {
+    /// A `[simulation]` key.
+    Simulation(fn(&mut SimParams) -> &mut [f64]),
+    /// An arm key of `[nominal]` or `[actual]` (`actual`: which).
+    Arm(bool, fn(&mut ArmParams) -> &mut [f64]),
+    /// A drive key of `[nominal]` or `[actual]` (`actual`: which).
+    Drive(bool, fn(&mut DriveParams) -> &mut [f64]),
+    /// `actual.l`.
+    ActualOnly(fn(&mut ActualParams) -> &mut [f64]),
+    /// A `[controller]` key.
+    Controller(fn(&mut ControllerParams) -> &mut [f64]),
+    /// A `[reference]` key.
+    Reference(fn(&mut ReferenceParams) -> &mut [f64]),
+    /// A key of the N-th `[[disturbance]]`.
+    Disturbance(usize, fn(&mut Disturbance) -> &mut [f64]),
+}
+
+impl Slot {
+    /// The entries it names in `run`.
+    pub fn entries<'a>(&self, run: &'a mut RunParams) -> &'a mut [f64] {
+        match *self {
+            Slot::Simulation(f) => f(&mut run.simulation),
+            Slot::Arm(false, f) => f(&mut run.nominal.arm),
+            Slot::Arm(true, f) => f(&mut run.actual.arm),
+            Slot::Drive(false, f) => f(&mut run.nominal.drive),
+            Slot::Drive(true, f) => f(&mut run.actual.drive),
+            Slot::ActualOnly(f) => f(&mut run.actual),
+            Slot::Controller(f) => f(&mut run.controller),
+            Slot::Reference(f) => f(&mut run.reference),
+            Slot::Disturbance(i, f) => f(&mut run.disturbances[i]),
+        }
+    }
+
+    /// The same key of `[actual]`, for a `[nominal]` arm or drive key (an `[actual]` key
+    /// absent from the file equals the nominal one).
+    pub fn actual_twin(&self) -> Option<Slot> {
+        match *self {
+            Slot::Arm(false, f) => Some(Slot::Arm(true, f)),
+            Slot::Drive(false, f) => Some(Slot::Drive(true, f)),
+            _ => None,
+        }
+    }
+}
+
+/// The slot and admissible sign of a numeric key path (`disturbance.N.*` only for an N below
+/// `disturbances`), as [`lookup`] resolves it.
+pub fn slot(path: &str, disturbances: usize) -> Option<(Slot, Support)> {
+    let segs: Vec<&str> = path.split('.').collect();
+    match segs.as_slice() {
+        ["simulation", f] => find(&SIMULATION, f).map(|k| (Slot::Simulation(k.get_mut), k.support)),
+        [sec @ ("nominal" | "actual"), f] => {
+            let actual = *sec == "actual";
+            find(&ARM, f)
+                .map(|k| (Slot::Arm(actual, k.get_mut), k.support))
+                .or_else(|| find(&DRIVE, f).map(|k| (Slot::Drive(actual, k.get_mut), k.support)))
+                .or_else(|| {
+                    find(&ACTUAL_ONLY, f)
+                        .filter(|_| actual)
+                        .map(|k| (Slot::ActualOnly(k.get_mut), k.support))
+                })
+        }
+        ["controller", f] => find(&CONTROLLER, f).map(|k| (Slot::Controller(k.get_mut), k.support)),
+        ["reference", f] => find(&REFERENCE, f).map(|k| (Slot::Reference(k.get_mut), k.support)),
+        ["disturbance", idx, f] => {
+            let i: usize = idx.parse().ok().filter(|i| *i < disturbances)?;
+            find(&DISTURBANCE, f).map(|k| (Slot::Disturbance(i, k.get_mut), k.support))
+        }
+        _ => None,
+    }
+}
+
 /// The unit of a key path (`actual.mass` → `kg`), if it names a numeric key.
 pub fn unit_of(path: &str) -> Option<&'static str> {
     let segs: Vec<&str> = path.split('.').collect();
