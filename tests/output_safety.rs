@@ -661,7 +661,21 @@ fn resume_does_not_depend_on_threads_and_says_in_words_what_differs() {
             stderr(&o)
         );
     }
+    // A chunk whose numbers file was cut short is computed again, not trusted.
+    let bin = dir.path().join(".k.partial/chunk-000000000000.bin");
+    let len = std::fs::metadata(&bin).unwrap().len();
+    let f = std::fs::OpenOptions::new().write(true).open(&bin).unwrap();
+    f.set_len(len - 1).unwrap();
     ok(&resume(&k, "2", &["--chunk", "4"]), "the same run resumes");
+    assert_eq!(
+        manifest(&k)["chunks_resumed"],
+        0,
+        "the damaged chunk is recomputed"
+    );
+    assert_eq!(manifest(&k)["chunks_computed"], 4);
+    let solo = dir.path().join("solo");
+    ok(&resume(&solo, "1", &["--chunk", "4"]), "solo");
+    assert_same_result(&k, &solo, "resumed after a damaged chunk");
 }
 
 #[test]

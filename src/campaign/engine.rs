@@ -25,9 +25,11 @@
 use super::aggregate::{self, Input};
 use super::error::{io, CampaignError};
 use super::manifest::{self, Command, Coverage, Manifest, RunRecord};
+use super::pipeline::{self, chunk_paths, Timing};
 use super::shard::Shard;
-use super::{table, Campaign};
-use crate::backend::{Backend, BackendError};
+use super::{chunkfile, Campaign};
+use crate::backend::Backend;
+use crate::metric::MetricColumn;
 use crate::report::html::RunInfo;
 use crate::report::output::fsops::write_atomic_at;
 use crate::report::output::{fault, OutDir, OutState, PROGRESS};
@@ -71,6 +73,10 @@ pub struct RunReport {
     pub wall_s: f64,
     /// The run was already complete (`--resume` on a finished output).
     pub already_complete: bool,
+    /// Where the time went: the pipeline's stages (they overlap), then the aggregation.
+    pub timing: Timing,
+    /// Aggregation and publishing (s).
+    pub aggregate_s: f64,
 }
 
 /// The interrupted run's identity, in the work directory's `progress.json`.
@@ -131,12 +137,9 @@ impl Progress {
 pub const MAX_CHUNKS: usize = 4096;
 /// Plant-steps per default chunk (about 6 s of one core).
 pub const CHUNK_PLANT_STEPS: usize = 1 << 21;
-/// Largest default chunk (plants).
-pub const MAX_CHUNK: usize = 16384;
-
-fn chunk_path(work: &Path, start: usize) -> PathBuf {
-    work.join(format!("chunk-{start:012}.csv"))
-}
+/// Largest default chunk (plants): the pipeline's few batches in flight then take about
+/// 15 MB.
+pub const MAX_CHUNK: usize = 4096;
 
 /// Chunks of a plant range, aligned to multiples of `chunk` in the global plant index.
 pub fn chunks(range: Range<usize>, chunk: usize) -> Vec<Range<usize>> {
@@ -162,6 +165,18 @@ fn count_lines(path: &Path) -> std::io::Result<usize> {
     Ok(std::fs::read(path)?.iter().filter(|&&b| b == b'\n').count())
 }
 
+/// The chunk `r` is finished in `work`: its `.csv` has one line per plant and its `.bin`
+/// the size and header of `cols` columns ([`chunkfile`]).
+fn chunk_done(work: &Path, r: &Range<usize>, cols: usize) -> Result<bool, CampaignError> {
+    let (csv, bin) = chunk_paths(work, r.start);
+    if !csv.exists() || count_lines(&csv).map_err(io(&csv))? != r.len() {
+        return Ok(false);
+    }
+    Ok(std::fs::read(&bin)
+        .ok()
+        .is_some_and(|b| chunkfile::Chunk::parse(&b, r.len(), cols).is_some()))
+}
+
 /// What a run covers and how it is cut into chunks.
 pub struct RunPlan {
     /// The shard's plants.
@@ -170,6 +185,8 @@ pub struct RunPlan {
     pub chunk: usize,
     /// Chunks per backend call.
     pub per_call: usize,
+    /// Numeric columns of a chunk (sampled parameters and metric columns).
+    cols: usize,
     /// The run's identity, for `--resume`.
     progress: Progress,
 }
@@ -200,6 +217,7 @@ impl RunPlan {
             range,
             chunk,
             per_call,
+            cols: c.plan.dims() + MetricColumn::COUNT,
         }
     }
 }
@@ -222,15 +240,21 @@ pub fn run(
             aggregated,
             wall_s: 0.0,
             already_complete: true,
+            timing: Timing::default(),
+            aggregate_s: 0.0,
         });
     }
+    let t0 = Instant::now();
     validate_plants(c, plan.range.clone(), opts.progress)?;
+    let validated = t0.elapsed();
     let work = record_progress(&plan, &mut out)?;
     let (todo, resumed) = pending_chunks(&plan, &work)?;
-    compute_chunks(c, backend, &plan, &work, &todo, opts.progress)?;
+    let mut timing = compute_chunks(c, backend, &plan, &work, &todo, opts.progress)?;
+    timing.validate = validated;
     let counts = ChunkCounts {
         computed: todo.len(),
         resumed,
+        timing,
     };
     finish(c, backend, &plan, opts, &mut out, counts, start)
 }
@@ -415,11 +439,11 @@ fn pending_chunks(
     work: &Path,
 ) -> Result<(Vec<Range<usize>>, usize), CampaignError> {
     let all = chunks(plan.range.clone(), plan.chunk);
+    let cols = plan.cols;
     let mut todo = Vec::new();
     let mut resumed = 0;
     for r in &all {
-        let p = chunk_path(work, r.start);
-        if p.exists() && count_lines(&p).map_err(io(&p))? == r.len() {
+        if chunk_done(work, r, cols)? {
             resumed += 1;
         } else {
             todo.push(r.clone());
@@ -431,8 +455,8 @@ fn pending_chunks(
     Ok((todo, resumed))
 }
 
-/// Simulates the chunks `todo` ([`RunPlan::per_call`] per backend call) and writes each
-/// one atomically into the work directory.
+/// Simulates the chunks `todo` ([`RunPlan::per_call`] per backend call) through the
+/// pipeline ([`pipeline`]), each chunk written atomically into the work directory.
 pub fn compute_chunks(
     c: &Campaign,
     backend: &dyn Backend,
@@ -440,56 +464,25 @@ pub fn compute_chunks(
     work: &Path,
     todo: &[Range<usize>],
     progress: bool,
-) -> Result<(), CampaignError> {
+) -> Result<Timing, CampaignError> {
     let left: usize = todo.iter().map(|r| r.len()).sum();
     let bar = progress_bar(
         progress,
         plan.range.len() as u64,
         (plan.range.len() - left) as u64,
     );
-    let spec = c.plan.spec();
-    let mut written = 0;
-    for call in todo.chunks(plan.per_call) {
-        let plants = call.first().map_or(0, |r| r.start)..call.last().map_or(0, |r| r.end);
-        let (values, params): (Vec<_>, Vec<_>) = call
-            .iter()
-            .flat_map(|r| r.clone())
-            .map(|k| c.plant(k))
-            .collect::<Result<Vec<_>, _>>()?
-            .into_iter()
-            .unzip();
-        let metrics = backend.run_chunk(&params)?;
-        if metrics.len() != params.len() {
-            return Err(BackendError::Gpu(format!(
-                "backend returned {} results for {} plants",
-                metrics.len(),
-                params.len()
-            ))
-            .into());
-        }
-        let mut i = 0;
-        for r in call {
-            let mut text = String::with_capacity(r.len() * 400);
-            for k in r.clone() {
-                let pass = (!spec.is_empty()).then(|| spec.passes(&metrics[i]));
-                text.push_str(&table::row(k, &values[i], &metrics[i], pass));
-                i += 1;
-            }
-            let p = chunk_path(work, r.start);
-            written += 1;
-            write_atomic_at(&p, text.as_bytes(), &format!("chunk-{written}")).map_err(io(&p))?;
-            fault::point(&format!("after-chunk-{written}"));
-        }
-        debug_assert_eq!(i, plants.len());
+    let calls: Vec<Vec<Range<usize>>> = todo.chunks(plan.per_call).map(<[_]>::to_vec).collect();
+    let tick = |n: u64| {
         if let Some(b) = &bar {
-            b.inc(plants.len() as u64);
+            b.inc(n);
         }
-    }
+    };
+    let timing = pipeline::run(c, backend, work, &calls, &tick)?;
     if let Some(b) = bar {
         b.finish_and_clear();
         eprintln!("writing plants.csv, statistics, histograms and the report…");
     }
-    Ok(())
+    Ok(timing)
 }
 
 /// Chunks computed and resumed by a run.
@@ -499,6 +492,8 @@ pub struct ChunkCounts {
     pub computed: usize,
     /// Found finished.
     pub resumed: usize,
+    /// Where the chunks' time went.
+    pub timing: Timing,
 }
 
 /// Aggregates the chunks into a staged output with `scenario.toml` and `manifest.json`
@@ -513,12 +508,14 @@ pub fn finish(
     start: Instant,
 ) -> Result<RunReport, CampaignError> {
     let work = out.work();
+    let agg_start = Instant::now();
     let stage = out.stage().map_err(io(&work))?;
     let inputs: Vec<Input> = chunks(plan.range.clone(), plan.chunk)
         .iter()
-        .map(|r| Input {
-            path: chunk_path(&work, r.start),
-            has_header: false,
+        .map(|r| Input::Chunk {
+            rows: chunk_paths(&work, r.start).0,
+            numbers: chunk_paths(&work, r.start).1,
+            plants: r.clone(),
         })
         .collect();
     let info = RunInfo {
@@ -565,8 +562,10 @@ pub fn finish(
         chunks_computed: counts.computed,
         chunks_resumed: counts.resumed,
         aggregated,
-        wall_s: wall,
+        wall_s: start.elapsed().as_secs_f64(),
         already_complete: false,
+        timing: counts.timing,
+        aggregate_s: agg_start.elapsed().as_secs_f64(),
     })
 }
 

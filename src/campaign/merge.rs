@@ -47,10 +47,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<RunReport, Cam
     let stage = outdir.stage().map_err(io(outdir.work()))?;
     let inputs: Vec<Input> = shards
         .iter()
-        .map(|s| Input {
-            path: s.dir.join("plants.csv"),
-            has_header: true,
-        })
+        .map(|s| Input::Rows(s.dir.join("plants.csv")))
         .collect();
     let shard_wall: f64 = shards.iter().map(|s| s.coverage.wall_time_s).sum();
     let info = RunInfo {
@@ -105,6 +102,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<RunReport, Cam
         aggregated,
         wall_s: start.elapsed().as_secs_f64(),
         already_complete: false,
+        timing: Default::default(),
+        aggregate_s: start.elapsed().as_secs_f64(),
     })
 }
 

@@ -21,23 +21,33 @@
 //! - [`error`]: [`CampaignError`] and the I/O helpers every part shares.
 //! - [`manifest`]: `manifest.json` of every command.
 //! - [`engine`]: `run`: chunks, resume, then the aggregation.
+//! - [`pipeline`]: the chunks as a bounded pipeline (prepare, integrate, write).
+//! - [`chunkfile`]: a finished chunk's files (rows and binary numbers).
+//! - [`throughput`]: a whole campaign timed by phase (`bench`'s host and campaign rows).
 //! - [`merge`]: `merge`: shard outputs into the whole campaign's.
 //! - [`aggregate`]: rows → `plants.csv`, `summary.json`, `histograms/`, `report.html`.
+//! - [`rows`]: the aggregation's first stage (rows into `plants.csv` and column files).
+//! - [`ranking`]: the Spearman sensitivities with one column in memory at a time.
 //!
 //! Inside the module, data flows one way: `engine` and `merge` call `aggregate`, which reads
 //! `table` rows; all three report through `error`.
 
 pub mod aggregate;
+pub mod chunkfile;
 pub mod distributions;
 pub mod engine;
 pub mod error;
 pub mod manifest;
 pub mod merge;
+pub mod pipeline;
+pub mod ranking;
+pub mod rows;
 pub mod sampling;
 pub mod setter;
 pub mod shard;
 pub mod spec;
 pub mod table;
+pub mod throughput;
 pub mod uncertainty;
 
 pub use distributions::Distribution;

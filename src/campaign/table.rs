@@ -26,6 +26,12 @@ pub fn header(param_columns: &[String]) -> String {
 /// One CSV line (with its newline).
 pub fn row(plant: usize, params: &[f64], m: &RunMetrics, pass: Option<bool>) -> String {
     let mut s = String::with_capacity(512);
+    write_row(&mut s, plant, params, m, pass);
+    s
+}
+
+/// Appends one CSV line (with its newline) to `s`: [`row`] without an allocation per row.
+pub fn write_row(s: &mut String, plant: usize, params: &[f64], m: &RunMetrics, pass: Option<bool>) {
     let _ = write!(s, "{plant}");
     for v in params {
         let _ = write!(s, ",{v:?}");
@@ -51,7 +57,6 @@ pub fn row(plant: usize, params: &[f64], m: &RunMetrics, pass: Option<bool>) -> 
         None => s.push(','),
     }
     s.push('\n');
-    s
 }
 
 /// A parsed row.

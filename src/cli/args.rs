@@ -139,6 +139,12 @@ pub struct BenchArgs {
     /// Print a JSON array of rows instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Plants of the `host` row (a whole campaign of 2-step plants without integration;
+    /// CPU and auto; default 10⁵) and of the `campaign` row (a whole campaign on the GPU,
+    /// showing the host's work overlapping the device's; default 10⁵, 10⁴ on a CPU Vulkan
+    /// device); 0 leaves them out.
+    #[arg(long)]
+    pub campaign_plants: Option<usize>,
 }
 
 /// `edfj-mc run`.

@@ -16,3 +16,6 @@ pub use load::{load_file, load_str, Scenario};
 
 /// The paper scenario (`scenarios/paper.toml`), built into the binary for `bench`.
 pub const PAPER_TOML: &str = include_str!("../../scenarios/paper.toml");
+
+/// The default campaign (`scenarios/paper-mc.toml`), built into the binary for `bench`.
+pub const PAPER_MC_TOML: &str = include_str!("../../scenarios/paper-mc.toml");

@@ -42,6 +42,12 @@ impl Histogram {
     /// Bins the finite values of `values` automatically (see the module docs).
     pub fn auto(values: &[f64]) -> Histogram {
         let mut xs: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+        xs.sort_unstable_by(f64::total_cmp);
+        Histogram::from_sorted(&xs)
+    }
+
+    /// [`Histogram::auto`] of finite values already sorted ascending (no copy, no sort).
+    pub fn from_sorted(xs: &[f64]) -> Histogram {
         if xs.is_empty() {
             return Histogram {
                 edges: Vec::new(),
@@ -49,7 +55,6 @@ impl Histogram {
                 log_scale: false,
             };
         }
-        xs.sort_unstable_by(f64::total_cmp);
         let n = xs.len();
         let (min, max) = (xs[0], xs[n - 1]);
         if min == max {
@@ -62,13 +67,15 @@ impl Histogram {
         }
         let log_scale = min > 0.0 && max / min > 100.0;
         // Values in the binning space (log10 for log bins; monotone so still sorted).
-        let ts: Vec<f64> = if log_scale {
-            xs.iter().map(|x| x.log10()).collect()
+        let logs: Vec<f64>;
+        let ts: &[f64] = if log_scale {
+            logs = xs.iter().map(|x| x.log10()).collect();
+            &logs
         } else {
-            xs.clone()
+            xs
         };
         let (t_lo, t_hi) = (ts[0], ts[n - 1]);
-        let bins = bin_count(&ts);
+        let bins = bin_count(ts);
         let width = (t_hi - t_lo) / bins as f64;
         let mut edges = Vec::with_capacity(bins + 1);
         edges.push(min);
@@ -78,7 +85,7 @@ impl Histogram {
         }
         edges.push(max);
         let mut counts = vec![0u64; bins];
-        for (&x, &t) in xs.iter().zip(&ts) {
+        for (&x, &t) in xs.iter().zip(ts) {
             counts[bin_index(&edges, x, t, t_lo, width)] += 1;
         }
         Histogram {

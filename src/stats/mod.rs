@@ -13,4 +13,4 @@ pub mod summary;
 
 pub use histogram::Histogram;
 pub use sensitivity::{most_influential, rank_parameters, spearman, Sensitivity};
-pub use summary::{quantile_sorted, summarize, wilson_interval, MetricSummary};
+pub use summary::{quantile_sorted, summarize, summarize_sorted, wilson_interval, MetricSummary};

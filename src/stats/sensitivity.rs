@@ -60,21 +60,69 @@ pub fn average_ranks(v: &[f64]) -> Vec<f64> {
     ranks
 }
 
+/// The ranks of [`average_ranks`] from an ordering of the values: `order` lists the
+/// indices of the values in ascending [`f64::total_cmp`] order (ties in any order) and
+/// `sorted` the values in that order. The same numbers as [`average_ranks`], bit for bit,
+/// for a caller that has sorted the column already.
+pub fn ranks_from_order(order: &[u32], sorted: &[f64]) -> Vec<f64> {
+    let mut ranks = vec![0.0; order.len()];
+    let mut i = 0;
+    while i < order.len() {
+        let mut j = i + 1;
+        while j < order.len() && sorted[j] == sorted[i] {
+            j += 1;
+        }
+        let r = (i + 1 + j) as f64 / 2.0;
+        for &k in &order[i..j] {
+            ranks[k as usize] = r;
+        }
+        i = j;
+    }
+    ranks
+}
+
+/// The mean of `x` as [`spearman`] takes it (a sequential sum divided by the length).
+pub fn mean(x: &[f64]) -> f64 {
+    x.iter().sum::<f64>() / x.len() as f64
+}
+
+/// Centred cross and square sums of two columns, accumulated row by row in order, as
+/// [`spearman`] does: feed them in blocks with [`Moments::add`] and the result is the same.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Moments {
+    /// Σ (x − x̄)(y − ȳ).
+    pub sxy: f64,
+    /// Σ (x − x̄)².
+    pub sxx: f64,
+    /// Σ (y − ȳ)².
+    pub syy: f64,
+}
+
+impl Moments {
+    /// Adds the rows `x`, `y` (the next block, in order) about the means `mx`, `my`.
+    pub fn add(&mut self, x: &[f64], y: &[f64], mx: f64, my: f64) {
+        for (a, b) in x.iter().zip(y) {
+            let (dx, dy) = (a - mx, b - my);
+            self.sxy += dx * dy;
+            self.sxx += dx * dx;
+            self.syy += dy * dy;
+        }
+    }
+
+    /// The correlation, `None` when a column is constant.
+    pub fn rho(&self) -> Option<f64> {
+        if self.sxx <= 0.0 || self.syy <= 0.0 {
+            return None;
+        }
+        Some((self.sxy / (self.sxx * self.syy).sqrt()).clamp(-1.0, 1.0))
+    }
+}
+
 fn pearson(x: &[f64], y: &[f64]) -> Option<f64> {
-    let n = x.len() as f64;
-    let mx = x.iter().sum::<f64>() / n;
-    let my = y.iter().sum::<f64>() / n;
-    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
-    for (a, b) in x.iter().zip(y) {
-        let (dx, dy) = (a - mx, b - my);
-        sxy += dx * dy;
-        sxx += dx * dx;
-        syy += dy * dy;
-    }
-    if sxx <= 0.0 || syy <= 0.0 {
-        return None;
-    }
-    Some((sxy / (sxx * syy).sqrt()).clamp(-1.0, 1.0))
+    let (mx, my) = (mean(x), mean(y));
+    let mut m = Moments::default();
+    m.add(x, y, mx, my);
+    m.rho()
 }
 
 /// ρ of every (metric, parameter) pair, grouped by metric in the order given and, within a

@@ -12,7 +12,8 @@
 //!   h = (n − 1)·p, Q(p) = x_⌊h⌋ + (h − ⌊h⌋)·(x_⌊h⌋+1 − x_⌊h⌋).
 //! - Every statistic is `None` when `count == 0`, so the JSON carries `null`, never NaN.
 //!
-//! Sorting is done once with [`f64::total_cmp`]; all reductions are sequential.
+//! Sorting is done once with [`f64::total_cmp`] ([`summarize_sorted`] takes the sorted values
+//! from the caller, who sorts each column once); all reductions are sequential.
 
 use super::normal::norm_quantile;
 use serde::{Deserialize, Serialize};
@@ -45,8 +46,18 @@ pub struct MetricSummary {
 
 /// Summarises the finite values of `values` (see the module docs for the definitions).
 pub fn summarize(values: &[f64]) -> MetricSummary {
-    let mut xs: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+    let xs: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+    let mut sorted = xs.clone();
+    sorted.sort_unstable_by(f64::total_cmp);
+    summarize_sorted(&xs, &sorted)
+}
+
+/// [`summarize`] of the finite values `xs` (in their original order, for the mean and the
+/// standard deviation) given them `sorted` ascending (for the order statistics): the same
+/// numbers without sorting again.
+pub fn summarize_sorted(xs: &[f64], sorted: &[f64]) -> MetricSummary {
     let n = xs.len();
+    debug_assert_eq!(n, sorted.len());
     if n == 0 {
         return MetricSummary {
             count: 0,
@@ -65,7 +76,7 @@ pub fn summarize(values: &[f64]) -> MetricSummary {
     let std = if n >= 2 {
         let mut ss = 0.0;
         let mut s = 0.0;
-        for &x in &xs {
+        for &x in xs {
             let d = x - mean;
             ss += d * d;
             s += d;
@@ -75,17 +86,16 @@ pub fn summarize(values: &[f64]) -> MetricSummary {
     } else {
         None
     };
-    xs.sort_unstable_by(f64::total_cmp);
     MetricSummary {
         count: n,
         mean: Some(mean),
         std,
-        min: Some(xs[0]),
-        p50: Some(quantile_sorted(&xs, 0.50)),
-        p90: Some(quantile_sorted(&xs, 0.90)),
-        p95: Some(quantile_sorted(&xs, 0.95)),
-        p99: Some(quantile_sorted(&xs, 0.99)),
-        max: Some(xs[n - 1]),
+        min: Some(sorted[0]),
+        p50: Some(quantile_sorted(sorted, 0.50)),
+        p90: Some(quantile_sorted(sorted, 0.90)),
+        p95: Some(quantile_sorted(sorted, 0.95)),
+        p99: Some(quantile_sorted(sorted, 0.99)),
+        max: Some(sorted[n - 1]),
     }
 }
 

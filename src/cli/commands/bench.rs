@@ -1,9 +1,11 @@
 //! `edfj-mc bench`: plant-steps per second of the closed loop on each backend, measured by
-//! [`crate::bench::measure`].
+//! [`crate::bench::measure`], and whole campaigns timed by phase
+//! ([`crate::campaign::throughput`]: the `host` row, and the `campaign` row on the GPU).
 
 use crate::backend::cpu::CpuBackend;
 use crate::backend::Precision;
 use crate::bench::{self, BenchRow};
+use crate::campaign::throughput::{self, CampaignRow};
 use crate::cli::args::{BackendKind, BenchArgs};
 use crate::cli::error::CliError;
 use crate::scenario::{load_file, load_str};
@@ -19,7 +21,12 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
     };
     let p = bench::with_steps(&scn.run, a.steps.unwrap_or(bench::DEFAULT_STEPS));
     let mut rows = Vec::new();
+    let mut campaigns = Vec::new();
     if matches!(a.backend, BackendKind::Cpu | BackendKind::Auto) {
+        match a.campaign_plants.unwrap_or(100_000) {
+            0 => {}
+            n => campaigns.push(throughput::host_row(n)?),
+        }
         let cores = std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(1);
@@ -61,14 +68,30 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
             for n in counts {
                 rows.push(bench::measure(&gpu, &p, n, 0, 1)?);
             }
+            let default = if gpu.context().is_cpu() {
+                10_000
+            } else {
+                100_000
+            };
+            match a.campaign_plants.unwrap_or(default) {
+                0 => {}
+                n => campaigns.push(throughput::campaign_row(&gpu, n, p.simulation.n_steps())?),
+            }
         }
     }
-    print_rows(&rows, a.json)
+    print_rows(&rows, &campaigns, a.json)
 }
 
-fn print_rows(rows: &[BenchRow], json: bool) -> Result<(), CliError> {
+fn print_rows(rows: &[BenchRow], campaigns: &[CampaignRow], json: bool) -> Result<(), CliError> {
     if json {
-        let text = serde_json::to_string_pretty(rows)
+        let mut all: Vec<serde_json::Value> = Vec::new();
+        for r in rows {
+            all.push(serde_json::to_value(r).map_err(|e| CliError::Failed(e.to_string()))?);
+        }
+        for r in campaigns {
+            all.push(serde_json::to_value(r).map_err(|e| CliError::Failed(e.to_string()))?);
+        }
+        let text = serde_json::to_string_pretty(&all)
             .map_err(|e| CliError::Failed(format!("bench rows as JSON: {e}")))?;
         println!("{text}");
         return Ok(());
@@ -81,6 +104,24 @@ fn print_rows(rows: &[BenchRow], json: bool) -> Result<(), CliError> {
         println!(
             "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18.0}  {}",
             r.backend, r.precision, r.plants, r.steps, r.threads, r.plant_steps_per_s, r.device
+        );
+    }
+    for r in campaigns {
+        println!(
+            "{} ({}): {} plants x {} steps: {:.0} plants/s, wall {:.2} s = validation {:.2} + pipeline {:.2} (busy: prepare {:.2}, integrate {:.2}, write {:.2}) + aggregation {:.2}; host {:.1} µs/plant",
+            r.kind,
+            r.backend,
+            r.plants,
+            r.steps,
+            r.plants_per_s,
+            r.wall_s,
+            r.validate_s,
+            r.pipeline_s,
+            r.prepare_s,
+            r.integrate_s,
+            r.write_s,
+            r.aggregate_s,
+            r.host_us_per_plant
         );
     }
     Ok(())

@@ -79,6 +79,16 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
             report.chunks_computed,
             report.chunks_resumed
         );
+        let t = &report.timing;
+        println!(
+            "  time: validation {:.2} s; chunks {:.2} s (busy: prepare {:.2} s, integrate {:.2} s, write {:.2} s, overlapped); aggregation and publishing {:.2} s",
+            t.validate.as_secs_f64(),
+            t.wall.as_secs_f64(),
+            t.prepare.as_secs_f64(),
+            t.integrate.as_secs_f64(),
+            t.write.as_secs_f64(),
+            report.aggregate_s
+        );
     }
     print_headline(&report.aggregated);
     println!("wrote {}", report.out.display());

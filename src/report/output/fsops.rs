@@ -9,6 +9,14 @@ use std::path::Path;
 /// (`name.ext.tmp`), flushed to disk, then renamed over `path`. A failure (a full disk)
 /// removes the temporary file and leaves `path` as it was.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    write_renamed(path, bytes, true)
+}
+
+/// Writes `bytes` to a temporary file and renames it over `path`, flushed to disk first
+/// when `sync`. Without `sync` a kill still leaves either the old file or the whole new one;
+/// only a power loss may leave it short, which is for files whose reader checks their size
+/// (a campaign's chunk files: `--resume` recomputes a chunk whose files do not check out).
+pub fn write_renamed(path: &Path, bytes: &[u8], sync: bool) -> io::Result<()> {
     let tmp = path.with_extension(format!(
         "{}.tmp",
         path.extension()
@@ -18,7 +26,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
     let written = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
-        f.sync_all()
+        if sync {
+            f.sync_all()?;
+        }
+        Ok(())
     })();
     if let Err(e) = written {
         let _ = std::fs::remove_file(&tmp);
@@ -31,6 +42,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
 pub fn write_atomic_at(path: &Path, bytes: &[u8], fault_name: &str) -> io::Result<()> {
     fault::io(fault_name)?;
     write_atomic(path, bytes)
+}
+
+/// [`write_renamed`] without a flush to disk, with the fault hook of [`write_atomic_at`].
+pub fn write_renamed_at(path: &Path, bytes: &[u8], fault_name: &str) -> io::Result<()> {
+    fault::io(fault_name)?;
+    write_renamed(path, bytes, false)
 }
 
 /// Swaps `a` and `b` (both must exist) in one step. `Ok(false)` when the file system or

@@ -1,0 +1,120 @@
+//! A finished chunk on disk: `chunk-<first plant>.csv` holds its rows of `plants.csv`
+//! (written once, concatenated into `plants.csv` as they are), and `chunk-<first plant>.bin`
+//! the same numbers in binary, one column after another, so that the aggregation reads
+//! them without parsing text. The binary values are those the text was printed from; the
+//! text is shortest round-trip, so parsing it would give the same bits (blank metric cells
+//! of a diverged plant are NaN in both).
+//!
+//! `.bin` layout (little endian): `EDFJCK01`, rows (u64), columns (u64), 0 (u64); then each
+//! column's `rows` f64 (the sampled parameters, then the metric columns); `rows` f64 of
+//! `t_diverged` (NaN when none); `rows` flag bytes (bit 0 diverged, bit 1 `pass` given, bit 2
+//! `pass`). A chunk counts as finished (for `--resume`) when its `.csv` has one line per
+//! plant and its `.bin` has this exact size and header; the `.bin` is written first.
+
+use crate::metric::{column_values, MetricColumn};
+use crate::sim::metrics::RunMetrics;
+
+const MAGIC: &[u8; 8] = b"EDFJCK01";
+const HEADER: usize = 32;
+
+/// Bytes of a `.bin` of `rows` plants and `cols` numeric columns.
+pub fn size(rows: usize, cols: usize) -> usize {
+    HEADER + 8 * rows * cols + 8 * rows + rows
+}
+
+/// Encodes one chunk: `params` row-major (`rows` × `n_params`), its metrics and passes.
+pub fn encode(
+    params: &[f64],
+    n_params: usize,
+    metrics: &[RunMetrics],
+    passes: &[Option<bool>],
+) -> Vec<u8> {
+    let rows = metrics.len();
+    let cols = n_params + MetricColumn::COUNT;
+    let mut b = Vec::with_capacity(size(rows, cols));
+    b.extend_from_slice(MAGIC);
+    b.extend_from_slice(&(rows as u64).to_le_bytes());
+    b.extend_from_slice(&(cols as u64).to_le_bytes());
+    b.extend_from_slice(&0u64.to_le_bytes());
+    for p in 0..n_params {
+        for r in 0..rows {
+            b.extend_from_slice(&params[r * n_params + p].to_le_bytes());
+        }
+    }
+    let values: Vec<_> = metrics.iter().map(column_values).collect();
+    for c in 0..MetricColumn::COUNT {
+        for (m, v) in metrics.iter().zip(&values) {
+            let x = if m.diverged { f64::NAN } else { v[c] };
+            b.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    for m in metrics {
+        b.extend_from_slice(&m.t_diverged.unwrap_or(f64::NAN).to_le_bytes());
+    }
+    for (m, p) in metrics.iter().zip(passes) {
+        let flags =
+            (m.diverged as u8) | ((p.is_some() as u8) << 1) | (((*p == Some(true)) as u8) << 2);
+        b.push(flags);
+    }
+    b
+}
+
+/// A decoded `.bin`, borrowing its bytes.
+#[derive(Clone, Copy)]
+pub struct Chunk<'a> {
+    bytes: &'a [u8],
+    /// Plants.
+    pub rows: usize,
+    /// Numeric columns.
+    pub cols: usize,
+}
+
+impl<'a> Chunk<'a> {
+    /// Checks the header and size for `rows` plants of `cols` columns.
+    pub fn parse(bytes: &'a [u8], rows: usize, cols: usize) -> Option<Chunk<'a>> {
+        let word = |i: usize| {
+            bytes
+                .get(8 + 8 * i..16 + 8 * i)
+                .map(|w| u64::from_le_bytes(w.try_into().expect("8 bytes")))
+        };
+        (bytes.len() == size(rows, cols)
+            && &bytes[..8] == MAGIC
+            && word(0) == Some(rows as u64)
+            && word(1) == Some(cols as u64))
+        .then_some(Chunk { bytes, rows, cols })
+    }
+
+    /// Column `c`'s values as little-endian bytes.
+    pub fn column_bytes(&self, c: usize) -> &'a [u8] {
+        let at = HEADER + 8 * self.rows * c;
+        &self.bytes[at..at + 8 * self.rows]
+    }
+
+    /// Column `c`, row `r`.
+    pub fn value(&self, c: usize, r: usize) -> f64 {
+        let at = HEADER + 8 * (self.rows * c + r);
+        f64::from_le_bytes(self.bytes[at..at + 8].try_into().expect("8 bytes"))
+    }
+
+    /// Row `r`'s divergence time.
+    pub fn t_diverged(&self, r: usize) -> Option<f64> {
+        let at = HEADER + 8 * (self.rows * self.cols + r);
+        let t = f64::from_le_bytes(self.bytes[at..at + 8].try_into().expect("8 bytes"));
+        (!t.is_nan()).then_some(t)
+    }
+
+    fn flags(&self, r: usize) -> u8 {
+        self.bytes[HEADER + 8 * (self.rows * self.cols + self.rows) + r]
+    }
+
+    /// Row `r` diverged.
+    pub fn diverged(&self, r: usize) -> bool {
+        self.flags(r) & 1 != 0
+    }
+
+    /// Row `r`'s `pass` (None without a spec).
+    pub fn pass(&self, r: usize) -> Option<bool> {
+        let f = self.flags(r);
+        (f & 2 != 0).then_some(f & 4 != 0)
+    }
+}

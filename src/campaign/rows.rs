@@ -1,0 +1,476 @@
+//! Stage 1 of the aggregation: the rows of a campaign read once, in plant order, into the
+//! staged `plants.csv` and one binary file per numeric column, while divergences, passes
+//! and the worst plants are counted.
+//!
+//! Two kinds of input: a run's own chunks ([`Input::Chunk`]: the rows are copied into
+//! `plants.csv` as they are and the numbers come from the chunk's binary file, with no text
+//! parsed), and a shard's `plants.csv` ([`Input::Rows`]: header checked, every row parsed and
+//! checked: plant indices contiguous, no duplicate, none missing, `pass` as the metrics and
+//! the spec give it, a diverged plant without metrics and with its time). Both give the same
+//! numbers, because the text is shortest round-trip (see [`super::chunkfile`]).
+
+use super::chunkfile::Chunk;
+use super::error::{io, CampaignError};
+use super::spec::Spec;
+use super::table::{self, Row};
+use crate::metric::{Metric, MetricColumn};
+use crate::report::output::{fault, Staged};
+use crate::report::summary::{Headline, PassRate, SpecThreshold, WorstPlant};
+use std::io::{BufRead, BufReader, BufWriter, Read, Write};
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+/// Number of worst plants kept in the summary and the report.
+pub const WORST_PLANTS: usize = 10;
+/// What ranks the worst plants of a campaign without a spec.
+const UNSPECIFIED_RANKING: Metric = Metric::EUlt;
+
+/// One source of rows.
+pub enum Input {
+    /// A shard's `plants.csv` (its header is checked against the expected one).
+    Rows(PathBuf),
+    /// A chunk of this run: its rows and its numbers ([`super::chunkfile`]).
+    Chunk {
+        /// The `.csv` (rows without a header).
+        rows: PathBuf,
+        /// The `.bin`.
+        numbers: PathBuf,
+        /// Its plants.
+        plants: Range<usize>,
+    },
+}
+
+/// What streaming the rows found.
+pub struct Streamed {
+    /// The numeric columns, one file each.
+    pub columns: Columns,
+    /// Diverged plants.
+    pub diverged: usize,
+    /// Plants that pass the spec.
+    pub passes: usize,
+    /// The worst plants.
+    pub worst: Worst,
+}
+
+impl Streamed {
+    /// The headline numbers.
+    pub fn headline(&self, spec: &Spec, n: usize) -> Headline {
+        let pass = (!spec.is_empty()).then(|| {
+            let thresholds = spec
+                .thresholds()
+                .iter()
+                .map(|t| SpecThreshold {
+                    key: t.key(),
+                    limit: t.limit,
+                    unit: t.metric.unit().into(),
+                })
+                .collect();
+            PassRate::new(thresholds, self.passes, n)
+        });
+        Headline {
+            plants: n,
+            diverged: self.diverged,
+            spec: pass,
+        }
+    }
+}
+
+/// Copies the rows of `inputs` into the staged `plants.csv` and the column files in `dir`,
+/// checking that they are the plants of `range`, each once, in order.
+pub fn stream(
+    stage: &Staged,
+    dir: PathBuf,
+    inputs: &[Input],
+    params: &[String],
+    range: &Range<usize>,
+    spec: &Spec,
+) -> Result<Streamed, CampaignError> {
+    let header = table::header(params);
+    let plants_path = stage.path("plants.csv");
+    fault::io("stage").map_err(io(&plants_path))?;
+    let file = std::fs::File::create(&plants_path).map_err(io(&plants_path))?;
+    let mut out = BufWriter::with_capacity(1 << 18, file);
+    writeln!(out, "{header}").map_err(io(&plants_path))?;
+    let mut s = Streamed {
+        columns: Columns::new(dir, params.len())?,
+        diverged: 0,
+        passes: 0,
+        worst: Worst { rows: Vec::new() },
+    };
+    let mut expected = range.start;
+    for input in inputs {
+        match input {
+            Input::Rows(path) => stream_rows(
+                &mut s,
+                &mut out,
+                path,
+                &header,
+                params.len(),
+                range,
+                spec,
+                &mut expected,
+            )?,
+            Input::Chunk {
+                rows,
+                numbers,
+                plants,
+            } => {
+                if plants.start != expected {
+                    return Err(CampaignError::Mismatch(format!(
+                        "{}: holds plants {}..{}, expected {expected} next",
+                        rows.display(),
+                        plants.start,
+                        plants.end
+                    )));
+                }
+                stream_chunk(&mut s, &mut out, rows, numbers, plants, params.len(), spec)?;
+                expected = plants.end;
+            }
+        }
+    }
+    if expected != range.end {
+        return Err(CampaignError::Mismatch(format!(
+            "plants {expected}..{} are missing",
+            range.end
+        )));
+    }
+    out.flush().map_err(io(&plants_path))?;
+    s.columns.finish()?;
+    Ok(s)
+}
+
+/// One chunk of this run: rows copied, numbers appended column by column.
+fn stream_chunk(
+    s: &mut Streamed,
+    out: &mut impl Write,
+    rows: &Path,
+    numbers: &Path,
+    plants: &Range<usize>,
+    n_params: usize,
+    spec: &Spec,
+) -> Result<(), CampaignError> {
+    let text = std::fs::read(rows).map_err(io(rows))?;
+    out.write_all(&text).map_err(io(rows))?;
+    let bytes = std::fs::read(numbers).map_err(io(numbers))?;
+    let cols = n_params + MetricColumn::COUNT;
+    let chunk = Chunk::parse(&bytes, plants.len(), cols).ok_or_else(|| {
+        CampaignError::Mismatch(format!(
+            "{}: not the numbers of plants {}..{} (damaged or of another run)",
+            numbers.display(),
+            plants.start,
+            plants.end
+        ))
+    })?;
+    for c in 0..cols {
+        s.columns.append(c, chunk.column_bytes(c))?;
+    }
+    let chunk = &chunk;
+    let metric = |r: usize| move |c: usize| chunk.value(n_params + c, r);
+    for (r, plant) in plants.clone().enumerate() {
+        let diverged = chunk.diverged(r);
+        let pass = chunk.pass(r);
+        s.diverged += diverged as usize;
+        s.passes += (pass == Some(true)) as usize;
+        let key = Key {
+            diverged,
+            t_diverged: chunk.t_diverged(r),
+            score: score(metric(r), spec),
+        };
+        s.worst.offer(key, || Row {
+            plant,
+            params: (0..n_params).map(|p| chunk.value(p, r)).collect(),
+            metrics: std::array::from_fn(metric(r)),
+            diverged,
+            t_diverged: key.t_diverged,
+            pass,
+        });
+    }
+    Ok(())
+}
+
+/// A shard's `plants.csv`: header and every row checked.
+#[allow(clippy::too_many_arguments)]
+fn stream_rows(
+    s: &mut Streamed,
+    out: &mut impl Write,
+    path: &Path,
+    header: &str,
+    n_params: usize,
+    range: &Range<usize>,
+    spec: &Spec,
+    expected: &mut usize,
+) -> Result<(), CampaignError> {
+    let f = std::fs::File::open(path).map_err(io(path))?;
+    let mut lines = BufReader::with_capacity(1 << 18, f).lines();
+    check_header(&mut lines, path, header)?;
+    for (ln, line) in lines.enumerate() {
+        let line = line.map_err(io(path))?;
+        if line.is_empty() {
+            continue;
+        }
+        let row = table::parse_row(&line, n_params).map_err(|e| {
+            CampaignError::Mismatch(format!("{} line {}: {e}", path.display(), ln + 2))
+        })?;
+        check_plant(&row, *expected, range, path)?;
+        check_row(&row, spec, path)?;
+        *expected += 1;
+        out.write_all(line.as_bytes())
+            .and_then(|_| out.write_all(b"\n"))
+            .map_err(io(path))?;
+        s.columns.push(
+            row.params
+                .iter()
+                .copied()
+                .chain(row.metrics.iter().copied()),
+        )?;
+        s.diverged += row.diverged as usize;
+        s.passes += (row.pass == Some(true)) as usize;
+        let key = Key {
+            diverged: row.diverged,
+            t_diverged: row.t_diverged,
+            score: score(|c| row.metrics[c], spec),
+        };
+        s.worst.offer(key, || row.clone());
+    }
+    Ok(())
+}
+
+fn check_header(
+    lines: &mut std::io::Lines<BufReader<std::fs::File>>,
+    path: &Path,
+    header: &str,
+) -> Result<(), CampaignError> {
+    let h = lines
+        .next()
+        .transpose()
+        .map_err(io(path))?
+        .unwrap_or_default();
+    if h.trim_end() == header {
+        Ok(())
+    } else {
+        Err(CampaignError::Mismatch(format!(
+            "{}: its columns differ from this campaign's ({h} vs {header})",
+            path.display()
+        )))
+    }
+}
+
+/// The next row must be plant `expected`, inside `range`.
+fn check_plant(
+    row: &Row,
+    expected: usize,
+    range: &Range<usize>,
+    path: &Path,
+) -> Result<(), CampaignError> {
+    if row.plant < expected {
+        return Err(CampaignError::Mismatch(format!(
+            "plant {} appears twice (again in {})",
+            row.plant,
+            path.display()
+        )));
+    }
+    if row.plant > expected {
+        return Err(CampaignError::Mismatch(format!(
+            "plants {expected}..{} are missing (next found: {} in {})",
+            row.plant,
+            row.plant,
+            path.display()
+        )));
+    }
+    if row.plant >= range.end {
+        return Err(CampaignError::Mismatch(format!(
+            "plant {} is outside the campaign's plants {}..{}",
+            row.plant, range.start, range.end
+        )));
+    }
+    Ok(())
+}
+
+/// A row must be consistent: a diverged plant has a divergence time and no metrics, any
+/// other plant has no divergence time, and `pass` is what its metrics and the spec give.
+fn check_row(row: &Row, spec: &Spec, path: &Path) -> Result<(), CampaignError> {
+    let bad = |why: String| {
+        CampaignError::Mismatch(format!(
+            "{}: plant {}: {why}; the file was not written by edfj-mc or was edited",
+            path.display(),
+            row.plant
+        ))
+    };
+    if row.diverged && row.metrics.iter().any(|v| !v.is_nan()) {
+        return Err(bad("marked diverged but it has metrics".into()));
+    }
+    if row.diverged != row.t_diverged.is_some() {
+        return Err(bad(format!(
+            "diverged = {} but t_diverged is {}",
+            row.diverged,
+            if row.t_diverged.is_some() {
+                "set"
+            } else {
+                "blank"
+            }
+        )));
+    }
+    let expected = (!spec.is_empty()).then(|| spec.passes_columns(&row.metrics, row.diverged));
+    if row.pass != expected {
+        let word = |p: Option<bool>| p.map_or("blank".to_string(), |b| b.to_string());
+        return Err(bad(format!(
+            "pass is {}, but its metrics and the scenario's [spec] give {}",
+            word(row.pass),
+            word(expected)
+        )));
+    }
+    Ok(())
+}
+
+/// Column files of the numeric columns: the sampled parameters, then the metric columns.
+pub struct Columns {
+    dir: PathBuf,
+    params: usize,
+    writers: Vec<BufWriter<std::fs::File>>,
+}
+
+impl Columns {
+    fn new(dir: PathBuf, params: usize) -> Result<Self, CampaignError> {
+        std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+        let writers = (0..params + MetricColumn::COUNT)
+            .map(|i| {
+                let p = dir.join(format!("{i}.f64"));
+                std::fs::File::create(&p)
+                    .map(|f| BufWriter::with_capacity(1 << 14, f))
+                    .map_err(io(&p))
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(Self {
+            dir,
+            params,
+            writers,
+        })
+    }
+    fn push(&mut self, values: impl Iterator<Item = f64>) -> Result<(), CampaignError> {
+        for (w, v) in self.writers.iter_mut().zip(values) {
+            w.write_all(&v.to_le_bytes()).map_err(io(&self.dir))?;
+        }
+        Ok(())
+    }
+    fn append(&mut self, c: usize, bytes: &[u8]) -> Result<(), CampaignError> {
+        self.writers[c].write_all(bytes).map_err(io(&self.dir))
+    }
+    fn finish(&mut self) -> Result<(), CampaignError> {
+        for w in &mut self.writers {
+            w.flush().map_err(io(&self.dir))?;
+        }
+        self.writers.clear();
+        Ok(())
+    }
+    fn load(&self, i: usize) -> Result<Vec<f64>, CampaignError> {
+        let p = self.dir.join(format!("{i}.f64"));
+        let mut bytes = Vec::new();
+        std::fs::File::open(&p)
+            .and_then(|mut f| f.read_to_end(&mut bytes))
+            .map_err(io(&p))?;
+        Ok(bytes
+            .chunks_exact(8)
+            .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
+            .collect())
+    }
+    /// Sampled parameter `p` (in the order of the campaign's columns).
+    pub fn param(&self, p: usize) -> Result<Vec<f64>, CampaignError> {
+        self.load(p)
+    }
+    /// Metric column `c`.
+    pub fn metric(&self, c: MetricColumn) -> Result<Vec<f64>, CampaignError> {
+        self.load(self.params + c.index())
+    }
+    /// The directory of the column files (also the place for scratch files).
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+}
+
+/// What orders the worst plants: diverged first (earliest first), then the score.
+#[derive(Clone, Copy, Debug)]
+struct Key {
+    diverged: bool,
+    t_diverged: Option<f64>,
+    score: f64,
+}
+
+/// The worst plants seen so far, worst first, with their order keys.
+pub struct Worst {
+    rows: Vec<(Row, Key)>,
+}
+
+impl Worst {
+    /// `a` is worse than `b`: diverged plants by earliest divergence, then by score.
+    fn worse(a: &Key, b: &Key) -> bool {
+        match (a.diverged, b.diverged) {
+            (true, false) => true,
+            (false, true) => false,
+            (true, true) => a.t_diverged.unwrap_or(0.0) < b.t_diverged.unwrap_or(0.0),
+            (false, false) => a.score > b.score,
+        }
+    }
+    /// Offers a plant; its row is built only when it enters the list.
+    fn offer(&mut self, key: Key, row: impl FnOnce() -> Row) {
+        let pos = self
+            .rows
+            .iter()
+            .position(|(_, k)| Self::worse(&key, k))
+            .unwrap_or(self.rows.len());
+        if pos < WORST_PLANTS {
+            self.rows.insert(pos, (row(), key));
+            self.rows.truncate(WORST_PLANTS);
+        }
+    }
+    /// The summary's entries, parameters named by `params`.
+    pub fn entries(&self, params: &[String]) -> Vec<WorstPlant> {
+        self.rows
+            .iter()
+            .map(|(r, k)| WorstPlant {
+                plant: r.plant,
+                diverged: r.diverged,
+                t_diverged: r.t_diverged,
+                score: (!r.diverged && k.score.is_finite()).then_some(k.score),
+                parameters: params
+                    .iter()
+                    .cloned()
+                    .zip(r.params.iter().copied())
+                    .collect(),
+                metrics: MetricColumn::all()
+                    .zip(r.metrics.iter().map(|v| v.is_finite().then_some(*v)))
+                    .collect(),
+            })
+            .collect()
+    }
+}
+
+/// The worst-plant score of metric column values `m` (by column index): the largest
+/// metric/limit ratio over the spec's thresholds, or without a spec the largest
+/// [`UNSPECIFIED_RANKING`] over the joints.
+fn score(m: impl Fn(usize) -> f64, spec: &Spec) -> f64 {
+    if spec.is_empty() {
+        return UNSPECIFIED_RANKING
+            .columns()
+            .map(|c| m(c.index()))
+            .fold(f64::NEG_INFINITY, f64::max);
+    }
+    let mut s = f64::NEG_INFINITY;
+    for t in spec.thresholds() {
+        for c in t.columns() {
+            s = s.max(m(c.index()) / t.limit);
+        }
+    }
+    s
+}
+
+/// How the worst plants are ranked, in words.
+pub fn ranked_by(spec: &Spec) -> String {
+    if spec.is_empty() {
+        format!(
+            "diverged first (earliest first), then the largest {} over the joints",
+            UNSPECIFIED_RANKING.name()
+        )
+    } else {
+        "diverged first (earliest first), then the largest metric/limit ratio over the [spec] thresholds".into()
+    }
+}
