@@ -143,12 +143,16 @@ fn one_column(
     n: usize,
     col: MetricColumn,
 ) -> Result<(ColumnStats, Figure, MetricRanks), CampaignError> {
-    let v = cols.metric(col)?;
-    let mask = Mask::finite(&v);
-    let finite: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
-    let (order, sorted) = ranking::sort_once(&finite);
-    let s = stats::summarize_sorted(&finite, &sorted);
+    // At most 28 bytes per plant at once: the column and its sort keys, then the keys, the
+    // sorted values and their positions.
+    let mut finite = cols.metric(col)?;
+    let mask = Mask::finite(&finite);
+    finite.retain(|x| x.is_finite());
+    let (mean, std) = stats::summary::mean_std(&finite);
+    let keyed = ranking::sort_keys(&finite);
     drop(finite);
+    let (order, sorted) = ranking::split_sorted(keyed);
+    let s = stats::summary::with_order_statistics(mean, std, &sorted);
     let file = cols.dir().join(format!("rank-m{}.f64", col.index()));
     let mean = ranking::write_ranks(&file, &order, &sorted)?;
     drop(order);

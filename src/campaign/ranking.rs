@@ -26,7 +26,7 @@ const BLOCK: usize = 1 << 14;
 /// time and a hundred thousand on every core.
 pub const AGGREGATE_MEMORY: usize = 40 << 20;
 /// Bytes per plant of one column being sorted.
-pub const BYTES_PER_PLANT: usize = 32;
+pub const BYTES_PER_PLANT: usize = 28;
 
 /// How many columns of `n` plants may be sorted at once.
 pub fn columns_at_once(n: usize) -> usize {
@@ -67,24 +67,41 @@ pub struct MetricRanks {
     pub file: Option<PathBuf>,
 }
 
-/// The integer whose order is [`f64::total_cmp`]'s.
+/// The integer whose order is [`f64::total_cmp`]'s (an involution on the bits).
 fn order_key(x: f64) -> i64 {
     let b = x.to_bits() as i64;
     b ^ (((b >> 63) as u64) >> 1) as i64
 }
 
-/// Sorts the finite values `xs` once: their positions in ascending order and the ascending
-/// values (as [`f64::total_cmp`] orders them; equal values in any order).
-pub fn sort_once(xs: &[f64]) -> (Vec<u32>, Vec<f64>) {
+fn from_key(k: i64) -> f64 {
+    f64::from_bits((k ^ (((k >> 63) as u64) >> 1) as i64) as u64)
+}
+
+/// The values `xs` sorted once, as (order key, position) pairs in ascending
+/// [`f64::total_cmp`] order (equal values in any order). 16 bytes per value; `xs` may be
+/// dropped afterwards: [`split_sorted`] gives the values back.
+pub fn sort_keys(xs: &[f64]) -> Vec<(i64, u32)> {
     let mut keyed: Vec<(i64, u32)> = xs
         .iter()
         .enumerate()
         .map(|(i, &x)| (order_key(x), i as u32))
         .collect();
     keyed.sort_unstable_by_key(|k| k.0);
-    let sorted = keyed.iter().map(|&(_, i)| xs[i as usize]).collect();
-    let order = keyed.into_iter().map(|(_, i)| i).collect();
+    keyed
+}
+
+/// The positions in ascending order and the ascending values of [`sort_keys`]' result.
+pub fn split_sorted(keyed: Vec<(i64, u32)>) -> (Vec<u32>, Vec<f64>) {
+    let sorted = keyed.iter().map(|&(k, _)| from_key(k)).collect();
+    let order = keyed.iter().map(|&(_, i)| i).collect();
+    drop(keyed); // (not collected in place: that could keep its 16 bytes per value)
     (order, sorted)
+}
+
+/// Sorts the finite values `xs` once: their positions in ascending order and the ascending
+/// values.
+pub fn sort_once(xs: &[f64]) -> (Vec<u32>, Vec<f64>) {
+    split_sorted(sort_keys(xs))
 }
 
 /// Writes `v` as little-endian f64 to `path`.
@@ -119,19 +136,18 @@ fn param_ranks(
     mask: &Mask,
     file: &Path,
 ) -> Result<Option<f64>, CampaignError> {
-    let px = cols.param(p)?;
-    let xm: Vec<f64> = px
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| mask.has(*i))
-        .map(|(_, v)| *v)
-        .collect();
-    drop(px);
+    let mut xm = cols.param(p)?;
+    let mut i = 0;
+    xm.retain(|_| {
+        i += 1;
+        mask.has(i - 1)
+    });
     if !xm.iter().all(|v| v.is_finite()) {
         return Ok(None);
     }
-    let (order, sorted) = sort_once(&xm);
+    let keyed = sort_keys(&xm);
     drop(xm);
+    let (order, sorted) = split_sorted(keyed);
     write_ranks(file, &order, &sorted)
 }
 

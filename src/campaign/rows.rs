@@ -142,15 +142,17 @@ pub fn stream(
 /// One chunk of this run: rows copied, numbers appended column by column.
 fn stream_chunk(
     s: &mut Streamed,
-    out: &mut impl Write,
+    out: &mut BufWriter<std::fs::File>,
     rows: &Path,
     numbers: &Path,
     plants: &Range<usize>,
     n_params: usize,
     spec: &Spec,
 ) -> Result<(), CampaignError> {
-    let text = std::fs::read(rows).map_err(io(rows))?;
-    out.write_all(&text).map_err(io(rows))?;
+    // Concatenated by the kernel where it can (copy_file_range), not through memory.
+    out.flush().map_err(io(rows))?;
+    let mut src = std::fs::File::open(rows).map_err(io(rows))?;
+    std::io::copy(&mut src, out.get_mut()).map_err(io(rows))?;
     let bytes = std::fs::read(numbers).map_err(io(numbers))?;
     let cols = n_params + MetricColumn::COUNT;
     let chunk = Chunk::parse(&bytes, plants.len(), cols).ok_or_else(|| {

@@ -56,20 +56,17 @@ pub fn summarize(values: &[f64]) -> MetricSummary {
 /// standard deviation) given them `sorted` ascending (for the order statistics): the same
 /// numbers without sorting again.
 pub fn summarize_sorted(xs: &[f64], sorted: &[f64]) -> MetricSummary {
+    debug_assert_eq!(xs.len(), sorted.len());
+    let (mean, std) = mean_std(xs);
+    with_order_statistics(mean, std, sorted)
+}
+
+/// The mean and the standard deviation of [`summarize`], of the finite values `xs` in their
+/// original order (`None` for too few values).
+pub fn mean_std(xs: &[f64]) -> (Option<f64>, Option<f64>) {
     let n = xs.len();
-    debug_assert_eq!(n, sorted.len());
     if n == 0 {
-        return MetricSummary {
-            count: 0,
-            mean: None,
-            std: None,
-            min: None,
-            p50: None,
-            p90: None,
-            p95: None,
-            p99: None,
-            max: None,
-        };
+        return (None, None);
     }
     // Mean and variance in the original order (deterministic given the input order).
     let mean = neumaier_sum(xs.iter().copied()) / n as f64;
@@ -86,9 +83,28 @@ pub fn summarize_sorted(xs: &[f64], sorted: &[f64]) -> MetricSummary {
     } else {
         None
     };
+    (Some(mean), std)
+}
+
+/// The summary of [`summarize`] from [`mean_std`]'s result and the values sorted ascending.
+pub fn with_order_statistics(mean: Option<f64>, std: Option<f64>, sorted: &[f64]) -> MetricSummary {
+    let n = sorted.len();
+    if n == 0 {
+        return MetricSummary {
+            count: 0,
+            mean: None,
+            std: None,
+            min: None,
+            p50: None,
+            p90: None,
+            p95: None,
+            p99: None,
+            max: None,
+        };
+    }
     MetricSummary {
         count: n,
-        mean: Some(mean),
+        mean,
         std,
         min: Some(sorted[0]),
         p50: Some(quantile_sorted(sorted, 0.50)),
