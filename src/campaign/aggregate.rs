@@ -27,6 +27,7 @@ use crate::metric::MetricColumn;
 use crate::report::histplot::{self, HistogramPlot, ScatterPlot};
 use crate::report::html::{self, Figure, ReportData, RunInfo};
 use crate::report::number::fmt_value;
+use crate::report::output::fsops::release_freed_memory;
 use crate::report::output::{fault, Staged};
 use crate::report::summary::{ColumnStats, Headline, Summary};
 use crate::scenario::schema;
@@ -57,7 +58,9 @@ pub fn aggregate(
     let cols = &streamed.columns;
     let n = range.len();
     let (metrics, histograms, ranks) = column_statistics(stage, cols, spec, n)?;
+    release_freed_memory();
     let sensitivity = ranking::rank_parameters(cols, &params, &ranks)?;
+    release_freed_memory();
     let scatters = scatter_figures(stage, cols, &params, &sensitivity, spec, n)?;
     let summary = Summary {
         scenario_sha256: c.hash.clone(),
@@ -123,6 +126,7 @@ fn column_statistics(
             .map(|&col| one_column(stage, cols, spec, n, col))
             .collect::<Result<_, _>>()?;
         out.extend(done);
+        release_freed_memory();
     }
     let mut stats = Vec::with_capacity(out.len());
     let mut figures = Vec::with_capacity(out.len());

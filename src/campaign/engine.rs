@@ -251,6 +251,7 @@ pub fn run(
     let (todo, resumed) = pending_chunks(&plan, &work)?;
     let mut timing = compute_chunks(c, backend, &plan, &work, &todo, opts.progress)?;
     timing.validate = validated;
+    crate::report::output::fsops::release_freed_memory();
     let counts = ChunkCounts {
         computed: todo.len(),
         resumed,

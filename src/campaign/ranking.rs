@@ -280,6 +280,7 @@ fn group(
             .map(|&p| param_ranks(cols, p, &first.mask, &file(p)))
             .collect::<Result<_, _>>()?;
         means.extend(done);
+        crate::report::output::fsops::release_freed_memory();
     }
     let mut ranked = Vec::new();
     let mut fallback = Vec::new();

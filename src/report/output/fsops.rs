@@ -127,3 +127,14 @@ fn make_dirs_writable(dir: &Path) -> io::Result<()> {
     }
     Ok(())
 }
+
+/// Returns freed heap memory to the system (glibc keeps it in its per-thread arenas, so a
+/// phase that freed its buffers would otherwise still count them in the peak RSS of the
+/// next). A no-op elsewhere.
+pub fn release_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only returns free memory of the allocator's own arenas.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+}
