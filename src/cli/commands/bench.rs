@@ -1,9 +1,11 @@
 //! `edfj-mc bench`: plant-steps per second of the closed loop on each backend, measured by
-//! [`crate::bench::measure`].
+//! [`crate::bench::measure`], and whole campaigns timed by phase
+//! ([`crate::campaign::throughput`]: the `host` row, and the `campaign` row on the GPU).
 
 use crate::backend::cpu::CpuBackend;
 use crate::backend::{gpu, Precision};
 use crate::bench::{self, BenchRow};
+use crate::campaign::throughput::{self, CampaignRow};
 use crate::cli::args::{BackendKind, BenchArgs};
 use crate::cli::error::CliError;
 use crate::model::params::RunParams;
@@ -20,7 +22,12 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
     };
     let p = bench::with_steps(&scn.run, a.steps.unwrap_or(bench::DEFAULT_STEPS));
     let mut rows = Vec::new();
+    let mut campaigns = Vec::new();
     if matches!(a.backend, BackendKind::Cpu | BackendKind::Auto) {
+        match a.campaign_plants.unwrap_or(100_000) {
+            0 => {}
+            n => campaigns.push(throughput::host_row(n)?),
+        }
         let cores = std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(1);
@@ -39,14 +46,21 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
         }
     }
     if matches!(a.backend, BackendKind::Gpu | BackendKind::Auto) {
-        rows.extend(gpu_rows(&a, &scn.run, &p)?);
+        rows.extend(gpu_rows(&a, &scn.run, &p, &mut campaigns)?);
     }
-    print_rows(&rows, a.json)
+    print_rows(&rows, &campaigns, a.json)
 }
 
 /// The GPU rows: each mapping (`--gpu-lanes`; by default 1 and 16) at each plant count.
-/// `auto` measures hardware GPUs only (the CPU rows already measure this machine).
-fn gpu_rows(a: &BenchArgs, base: &RunParams, p: &RunParams) -> Result<Vec<BenchRow>, CliError> {
+/// `auto` measures hardware GPUs only (the CPU rows already measure this machine). The first
+/// mapping also times a whole campaign by phase (`--campaign-plants`, 0 for none) into
+/// `campaigns`.
+fn gpu_rows(
+    a: &BenchArgs,
+    base: &RunParams,
+    p: &RunParams,
+    campaigns: &mut Vec<CampaignRow>,
+) -> Result<Vec<BenchRow>, CliError> {
     let mappings = match a.gpu_lanes {
         Some(l) => {
             gpu::check_lanes(l).map_err(|e| CliError::BadInput(e.to_string()))?;
@@ -55,7 +69,7 @@ fn gpu_rows(a: &BenchArgs, base: &RunParams, p: &RunParams) -> Result<Vec<BenchR
         None => vec![1, 16],
     };
     let mut rows = Vec::new();
-    for lanes in mappings {
+    for (i, lanes) in mappings.into_iter().enumerate() {
         let gpu = match gpu::GpuBackend::with_lanes(a.adapter.as_deref(), Some(lanes)) {
             Ok(g) if a.backend == BackendKind::Auto && g.context().is_cpu() => return Ok(rows),
             Ok(g) => g,
@@ -83,13 +97,31 @@ fn gpu_rows(a: &BenchArgs, base: &RunParams, p: &RunParams) -> Result<Vec<BenchR
             r.first_dispatch_s = Some(r.warmup_s);
             rows.push(r);
         }
+        if i == 0 {
+            let default = if gpu.context().is_cpu() {
+                10_000
+            } else {
+                100_000
+            };
+            match a.campaign_plants.unwrap_or(default) {
+                0 => {}
+                n => campaigns.push(throughput::campaign_row(&gpu, n, p.simulation.n_steps())?),
+            }
+        }
     }
     Ok(rows)
 }
 
-fn print_rows(rows: &[BenchRow], json: bool) -> Result<(), CliError> {
+fn print_rows(rows: &[BenchRow], campaigns: &[CampaignRow], json: bool) -> Result<(), CliError> {
     if json {
-        let text = serde_json::to_string_pretty(rows)
+        let mut all: Vec<serde_json::Value> = Vec::new();
+        for r in rows {
+            all.push(serde_json::to_value(r).map_err(|e| CliError::Failed(e.to_string()))?);
+        }
+        for r in campaigns {
+            all.push(serde_json::to_value(r).map_err(|e| CliError::Failed(e.to_string()))?);
+        }
+        let text = serde_json::to_string_pretty(&all)
             .map_err(|e| CliError::Failed(format!("bench rows as JSON: {e}")))?;
         println!("{text}");
         return Ok(());
@@ -113,6 +145,24 @@ fn print_rows(rows: &[BenchRow], json: bool) -> Result<(), CliError> {
             r.first_dispatch_s
                 .map_or("-".to_string(), |v| format!("{v:.1}")),
             r.device
+        );
+    }
+    for r in campaigns {
+        println!(
+            "{} ({}): {} plants x {} steps: {:.0} plants/s, wall {:.2} s = validation {:.2} + pipeline {:.2} (busy: prepare {:.2}, integrate {:.2}, write {:.2}) + aggregation {:.2}; host {:.1} µs/plant",
+            r.kind,
+            r.backend,
+            r.plants,
+            r.steps,
+            r.plants_per_s,
+            r.wall_s,
+            r.validate_s,
+            r.pipeline_s,
+            r.prepare_s,
+            r.integrate_s,
+            r.write_s,
+            r.aggregate_s,
+            r.host_us_per_plant
         );
     }
     Ok(())
