@@ -339,6 +339,28 @@ fn check_traced(b: &GpuBackend, p: &RunParams, lanes: usize) {
     }
 }
 
+/// On lavapipe on x86-64, the compute threads are created in flush-to-zero mode and the
+/// probe confirms it (src/backend/gpu/fpenv.rs); the other tests then run the plain kernel
+/// on it and compare it with the IEEE CPU reference.
+#[test]
+fn cpu_device_threads_flush_subnormals() {
+    let Some(b) = gpu() else { return };
+    let ctx = b.context();
+    eprintln!(
+        "{}: compute threads flush subnormals: {}",
+        ctx.info.name, ctx.flushes_subnormals
+    );
+    if ctx.is_cpu() && cfg!(target_arch = "x86_64") && ctx.info.name.contains("llvmpipe") {
+        assert!(ctx.flushes_subnormals, "lavapipe's threads should flush");
+    }
+    if !ctx.is_cpu() {
+        assert!(
+            !ctx.flushes_subnormals,
+            "the probe runs on CPU devices only"
+        );
+    }
+}
+
 #[test]
 fn too_many_disturbance_windows_is_unsupported() {
     let Some(b) = gpu() else { return };

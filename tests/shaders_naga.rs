@@ -4,6 +4,7 @@
 //! registers: no private or function-scope array (or vector) is indexed with a run-time
 //! value anywhere in the kernel, and nothing inside a loop touches a storage buffer (the
 //! traced variants may write `trace_buf` there). It also reports the barriers per step.
+//! The flush-to-zero probe of CPU devices (`shaders/ftz_probe.wgsl`) validates too.
 
 use edfj_mc::backend::gpu::codegen::Variant;
 use edfj_mc::backend::gpu::kernel::{
@@ -246,6 +247,12 @@ fn full_kernel_validates_and_has_the_entry_point() {
             "workgroup size"
         );
     }
+}
+
+#[test]
+fn the_flush_to_zero_probe_validates() {
+    let m = validate("ftz_probe.wgsl", edfj_mc::backend::gpu::fpenv::PROBE);
+    assert!(m.entry_points.iter().any(|e| e.name == "main"));
 }
 
 #[test]

@@ -19,6 +19,10 @@ pub struct GpuContext {
     pub info: wgpu::AdapterInfo,
     /// The limits the device was created with.
     pub limits: wgpu::Limits,
+    /// True for a CPU device whose compute threads were verified to flush f32 subnormals
+    /// to zero (created under [`super::fpenv::FlushNewThreads`], checked by
+    /// [`super::fpenv::device_flushes`]): the kernel then needs no flushed weights.
+    pub flushes_subnormals: bool,
     lost: Arc<Mutex<Option<String>>>,
     uncaptured: Arc<Mutex<Option<String>>>,
 }
@@ -93,7 +97,8 @@ impl GpuContext {
             )));
         }
         // A CPU driver's compute threads are created with the device and inherit the
-        // flush-to-zero mode set here (see fpenv.rs); the mode is restored right after.
+        // flush-to-zero mode set here (see fpenv.rs); the mode is restored right after, and
+        // the probe below checks that the threads flush.
         let flush =
             (info.device_type == wgpu::DeviceType::Cpu).then(super::fpenv::FlushNewThreads::new);
         let created = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
@@ -104,6 +109,7 @@ impl GpuContext {
             memory_hints: wgpu::MemoryHints::Performance,
             trace: Default::default(),
         }));
+        let guarded = flush.is_some();
         drop(flush);
         let (device, queue) = created.map_err(|e| {
             BackendError::NoAdapter(format!(
@@ -111,6 +117,9 @@ impl GpuContext {
                 info.name
             ))
         })?;
+        // Where the probe cannot run, the flushed-weights kernel is the safe choice.
+        let flushes_subnormals =
+            guarded && super::fpenv::device_flushes(&device, &queue).unwrap_or(false);
         let lost = Arc::new(Mutex::new(None));
         let l2 = lost.clone();
         device.set_device_lost_callback(move |reason, msg| {
@@ -129,6 +138,7 @@ impl GpuContext {
             queue,
             info,
             limits,
+            flushes_subnormals,
             lost,
             uncaptured,
         })

@@ -11,15 +11,23 @@
 //! calling thread for the duration of `request_device` on a CPU adapter and restores the
 //! saved word when dropped: the driver's workers are born flushing, and nothing else is.
 //!
-//! Why this is sound: MXCSR is per thread, so no other thread of the process changes mode;
-//! inside the scope the calling thread runs wgpu's and the driver's device creation, which
-//! computes nothing in floating point that a flush could change (and a flushed subnormal
-//! is a value, not undefined behaviour of the Rust program: the asm blocks are ordinary
-//! memory barriers, and no Rust floating-point operation of ours lies between them); the
-//! CPU backend's threads (rayon) are created elsewhere and keep IEEE mode; the saved word
-//! is restored on every path out, a panic included (`Drop`). On other architectures, or
-//! where the driver creates its threads elsewhere, the guard changes nothing that matters:
-//! the kernel is then only slower on subnormals, never different beyond them.
+//! The mode is verified, not assumed: [`device_flushes`] runs `shaders/ftz_probe.wgsl`
+//! (a subnormal square in every one of many workgroups) on the new device, and only when
+//! every result comes back flushed does the backend use the plain kernel on the CPU
+//! device; otherwise (another driver or Mesa version that creates its threads elsewhere,
+//! another architecture) it keeps the flushed-weights variant (`Variant::flush`).
+//!
+//! What this changes and what it risks: MXCSR is per thread, so no other thread of the
+//! process changes mode. Inside the scope the calling thread runs wgpu's and the driver's
+//! device creation; Rust (and C) compilers assume the default floating-point environment,
+//! so formally this code runs outside their model, but device creation computes nothing in
+//! floating point that could produce a subnormal, and the asm blocks are ordinary memory
+//! barriers with no Rust floating-point operation of ours between them. The CPU backend's
+//! threads (rayon) are created elsewhere and keep IEEE mode; the saved word is restored on
+//! every path out, a panic included (`Drop`). The driver's compute threads then flush f32
+//! subnormals to zero, as a hardware GPU does by default: the kernel's results differ from
+//! IEEE ones only where a value underflows, and the GPU validation (tests/gpu_validation.rs,
+//! against the CPU reference) covers that.
 
 /// MXCSR's flush-to-zero bit (results that would be subnormal become 0).
 pub const MXCSR_FTZ: u32 = 1 << 15;
@@ -83,9 +91,97 @@ impl Drop for FlushNewThreads {
     }
 }
 
+/// `shaders/ftz_probe.wgsl`.
+pub const PROBE: &str = include_str!("../../../shaders/ftz_probe.wgsl");
+
+/// The probe's input, 2^-70: its square 2^-140 is an f32 subnormal.
+pub const PROBE_INPUT: f32 = 1.0 / (1u128 << 70) as f32;
+
+/// Workgroups of the probe (one invocation each; many more than a CPU driver has threads,
+/// so that every thread runs some).
+pub const PROBE_WORKGROUPS: u32 = 256;
+
+/// Runs the probe on `device`: true when every invocation flushed the subnormal square to
+/// zero (the driver's compute threads run in flush-to-zero mode), false when any kept it.
+pub fn device_flushes(device: &wgpu::Device, queue: &wgpu::Queue) -> Result<bool, String> {
+    use wgpu::util::DeviceExt;
+    use wgpu::BufferUsages as U;
+    let n = PROBE_WORKGROUPS as usize;
+    let bytes = (n * std::mem::size_of::<f32>()) as u64;
+    let label = Some("edfj flush-to-zero probe");
+    let buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label,
+        contents: bytemuck::cast_slice(&vec![PROBE_INPUT; n]),
+        usage: U::STORAGE | U::COPY_SRC,
+    });
+    let rb = device.create_buffer(&wgpu::BufferDescriptor {
+        label,
+        size: bytes,
+        usage: U::MAP_READ | U::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label,
+        source: wgpu::ShaderSource::Wgsl(PROBE.into()),
+    });
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label,
+        layout: None,
+        module: &module,
+        entry_point: Some("main"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label,
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[wgpu::BindGroupEntry {
+            binding: 0,
+            resource: buf.as_entire_binding(),
+        }],
+    });
+    let mut enc = device.create_command_encoder(&Default::default());
+    {
+        let mut pass = enc.begin_compute_pass(&Default::default());
+        pass.set_pipeline(&pipeline);
+        pass.set_bind_group(0, &bind, &[]);
+        pass.dispatch_workgroups(PROBE_WORKGROUPS, 1, 1);
+    }
+    enc.copy_buffer_to_buffer(&buf, 0, &rb, 0, bytes);
+    let idx = queue.submit([enc.finish()]);
+    let (tx, rx) = std::sync::mpsc::channel();
+    rb.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    device
+        .poll(wgpu::PollType::Wait {
+            submission_index: Some(idx),
+            timeout: None,
+        })
+        .map_err(|e| format!("waiting for the probe: {e}"))?;
+    rx.recv()
+        .map_err(|e| format!("probe callback lost: {e}"))?
+        .map_err(|e| format!("mapping the probe: {e}"))?;
+    let out: Vec<f32> = {
+        let view = rb
+            .slice(..)
+            .get_mapped_range()
+            .map_err(|e| format!("reading the probe: {e}"))?;
+        bytemuck::pod_collect_to_vec(&view[..])
+    };
+    rb.unmap();
+    Ok(out.iter().all(|&v| v == 0.0))
+}
+
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
     use super::*;
+
+    #[test]
+    fn probe_input_squares_to_a_subnormal() {
+        let sq = PROBE_INPUT * PROBE_INPUT;
+        assert!(sq > 0.0 && sq < f32::MIN_POSITIVE, "{sq:e}");
+    }
 
     #[test]
     fn threads_created_in_the_scope_flush_and_the_caller_is_restored() {

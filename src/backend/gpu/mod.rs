@@ -418,7 +418,7 @@ impl GpuBackend {
             lanes: cfg.lanes,
             n_dist: packed.n_dist,
             traced: trace.is_some(),
-            flush: false && self.ctx.is_cpu(),
+            flush: self.ctx.is_cpu() && !self.ctx.flushes_subnormals,
         };
         let kern = self.kernel(variant)?;
         let plen = param_len(packed.n_dist);

@@ -34,9 +34,9 @@ pub struct Variant {
     /// loop; the untraced kernel touches no storage buffer there).
     pub traced: bool,
     /// Reads the network weights and memories through `flush_tiny` (zero below
-    /// [`FLUSH_BELOW`]): for CPU Vulkan devices, where f32 subnormals cost microcode
-    /// assists (x86 without flush-to-zero; lavapipe leaves its compute threads in IEEE
-    /// mode). See `docs/performance.md`.
+    /// [`FLUSH_BELOW`]): for CPU Vulkan devices whose compute threads were not verified to
+    /// flush subnormals (`fpenv::device_flushes`), where f32 subnormals cost microcode
+    /// assists. See `docs/performance.md`.
     pub flush: bool,
 }
 

@@ -141,7 +141,11 @@ pub fn emit_rk4_stages(m: &mut Module) {
     };
     let (t, (sum, xs)) = sym::trace(|| {
         let (acc, x, k) = (arr("acc"), arr("x"), arr("k"));
-        let (a, b, c) = (Sym::input("a", "a"), Sym::input("b", "b"), Sym::input("c", "c"));
+        let (a, b, c) = (
+            Sym::input("a", "a"),
+            Sym::input("b", "b"),
+            Sym::input("c", "c"),
+        );
         let sum: Vec<Sym> = (0..STATE_LEN)
             .map(|j| rk4::stage_sum(acc[j], a, b, k[j]))
             .collect();
