@@ -20,12 +20,13 @@
 //! What this changes and what it risks: MXCSR is per thread, so no other thread of the
 //! process changes mode. Inside the scope the calling thread runs wgpu's and the driver's
 //! device creation; Rust (and C) compilers assume the default floating-point environment,
-//! so formally this code runs outside their model, but device creation computes nothing in
-//! floating point that could produce a subnormal, and the asm blocks are ordinary memory
-//! barriers with no Rust floating-point operation of ours between them. The CPU backend's
+//! so formally this code runs outside their model; but device creation does no floating-point
+//! work that we know of that could produce or read a subnormal (which is all the mode
+//! changes), and the asm blocks are ordinary memory barriers with no Rust floating-point
+//! operation of ours between them. The CPU backend's
 //! threads (rayon) are created elsewhere and keep IEEE mode; the saved word is restored on
 //! every path out, a panic included (`Drop`). The driver's compute threads then flush f32
-//! subnormals to zero, as a hardware GPU does by default: the kernel's results differ from
+//! subnormals to zero, as many hardware GPUs do: the kernel's results differ from
 //! IEEE ones only where a value underflows, and the GPU validation (tests/gpu_validation.rs,
 //! against the CPU reference) covers that.
 
