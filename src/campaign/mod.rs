@@ -26,7 +26,9 @@
 //! - [`throughput`]: a whole campaign timed by phase (`bench`'s host and campaign rows).
 //! - [`merge`]: `merge`: shard outputs into the whole campaign's.
 //! - [`aggregate`]: rows → `plants.csv`, `summary.json`, `histograms/`, `report.html`.
-//! - [`rows`]: the aggregation's first stage (rows into `plants.csv` and column files).
+//! - [`rows`]: the aggregation's first stage (rows into `plants.csv`, `plants.parquet` and
+//!   column files).
+//! - [`parquetfile`]: `plants.parquet` (types, encodings, row groups).
 //! - [`ranking`]: the Spearman sensitivities with one column in memory at a time.
 //!
 //! Inside the module, data flows one way: `engine` and `merge` call `aggregate`, which reads
@@ -39,6 +41,7 @@ pub mod engine;
 pub mod error;
 pub mod manifest;
 pub mod merge;
+pub mod parquetfile;
 pub mod pipeline;
 pub mod ranking;
 pub mod rows;

@@ -1,6 +1,7 @@
 //! Stage 1 of the aggregation: the rows of a campaign read once, in plant order, into the
-//! staged `plants.csv` and one binary file per numeric column, while divergences, passes
-//! and the worst plants are counted.
+//! staged `plants.csv`, `plants.parquet` ([`super::parquetfile`], row group by row group)
+//! and one binary file per numeric column, while divergences, passes and the worst plants
+//! are counted.
 //!
 //! Two kinds of input: a run's own chunks ([`Input::Chunk`]: the rows are copied into
 //! `plants.csv` as they are and the numbers come from the chunk's binary file, with no text
@@ -11,6 +12,7 @@
 
 use super::chunkfile::Chunk;
 use super::error::{io, CampaignError};
+use super::parquetfile::{self, PlantsParquet};
 use super::spec::Spec;
 use super::table::{self, Row};
 use crate::metric::{Metric, MetricColumn};
@@ -91,6 +93,10 @@ pub fn stream(
     let file = std::fs::File::create(&plants_path).map_err(io(&plants_path))?;
     let mut out = BufWriter::with_capacity(1 << 18, file);
     writeln!(out, "{header}").map_err(io(&plants_path))?;
+    let mut out = Sinks {
+        csv: out,
+        parquet: PlantsParquet::create(&stage.path(parquetfile::FILE), params)?,
+    };
     let mut s = Streamed {
         columns: Columns::new(dir, params.len())?,
         diverged: 0,
@@ -134,15 +140,22 @@ pub fn stream(
             range.end
         )));
     }
-    out.flush().map_err(io(&plants_path))?;
+    out.csv.flush().map_err(io(&plants_path))?;
+    out.parquet.finish()?;
     s.columns.finish()?;
     Ok(s)
+}
+
+/// Where the rows go: `plants.csv` (as text) and `plants.parquet`.
+struct Sinks {
+    csv: BufWriter<std::fs::File>,
+    parquet: PlantsParquet,
 }
 
 /// One chunk of this run: rows copied, numbers appended column by column.
 fn stream_chunk(
     s: &mut Streamed,
-    out: &mut BufWriter<std::fs::File>,
+    out: &mut Sinks,
     rows: &Path,
     numbers: &Path,
     plants: &Range<usize>,
@@ -150,9 +163,9 @@ fn stream_chunk(
     spec: &Spec,
 ) -> Result<(), CampaignError> {
     // Concatenated by the kernel where it can (copy_file_range), not through memory.
-    out.flush().map_err(io(rows))?;
+    out.csv.flush().map_err(io(rows))?;
     let mut src = std::fs::File::open(rows).map_err(io(rows))?;
-    std::io::copy(&mut src, out.get_mut()).map_err(io(rows))?;
+    std::io::copy(&mut src, out.csv.get_mut()).map_err(io(rows))?;
     let bytes = std::fs::read(numbers).map_err(io(numbers))?;
     let cols = n_params + MetricColumn::COUNT;
     let chunk = Chunk::parse(&bytes, plants.len(), cols).ok_or_else(|| {
@@ -171,6 +184,13 @@ fn stream_chunk(
     for (r, plant) in plants.clone().enumerate() {
         let diverged = chunk.diverged(r);
         let pass = chunk.pass(r);
+        out.parquet.push(
+            plant,
+            |c| chunk.value(c, r),
+            diverged,
+            chunk.t_diverged(r),
+            pass,
+        )?;
         s.diverged += diverged as usize;
         s.passes += (pass == Some(true)) as usize;
         let key = Key {
@@ -194,7 +214,7 @@ fn stream_chunk(
 #[allow(clippy::too_many_arguments)]
 fn stream_rows(
     s: &mut Streamed,
-    out: &mut impl Write,
+    out: &mut Sinks,
     path: &Path,
     header: &str,
     n_params: usize,
@@ -216,9 +236,20 @@ fn stream_rows(
         check_plant(&row, *expected, range, path)?;
         check_row(&row, spec, path)?;
         *expected += 1;
-        out.write_all(line.as_bytes())
-            .and_then(|_| out.write_all(b"\n"))
+        out.csv
+            .write_all(line.as_bytes())
+            .and_then(|_| out.csv.write_all(b"\n"))
             .map_err(io(path))?;
+        out.parquet.push(
+            row.plant,
+            |c| match c.checked_sub(n_params) {
+                None => row.params[c],
+                Some(m) => row.metrics[m],
+            },
+            row.diverged,
+            row.t_diverged,
+            row.pass,
+        )?;
         s.columns.push(
             row.params
                 .iter()

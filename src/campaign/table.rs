@@ -1,6 +1,6 @@
 //! The rows of `plants.csv`: one per plant, `plant`, every sampled parameter, the metric
 //! columns ([`MetricColumn::all`]: `e_max_1` … `i_max_3`), `diverged`, `t_diverged` and
-//! `pass`.
+//! `pass` ([`columns`], with what each holds: [`ColumnKind`]).
 //!
 //! Numbers are written in Rust's shortest round-trip form, so parsing a row gives back the
 //! exact `f64` values; the metrics of a diverged plant are left blank (they describe a
@@ -11,16 +11,50 @@ use crate::metric::{column_names, column_values, ColumnValues, MetricColumn};
 use crate::sim::metrics::RunMetrics;
 use std::fmt::Write as _;
 
+/// The first column.
+const PLANT: &str = "plant";
 /// The columns after the metric columns.
-const TRAILING: [&str; 3] = ["diverged", "t_diverged", "pass"];
+const TRAILING: [(&str, ColumnKind); 3] = [
+    ("diverged", ColumnKind::Diverged),
+    ("t_diverged", ColumnKind::TDiverged),
+    ("pass", ColumnKind::Pass),
+];
+
+/// What a column of `plants.csv` holds, and so where it may be blank (`plants.parquet`
+/// gives each kind its type: [`super::parquetfile`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ColumnKind {
+    /// `plant`: the plant's global index, an integer, never blank.
+    Plant,
+    /// A sampled parameter: a number, never blank.
+    Parameter,
+    /// A metric column: a number, blank for a diverged plant.
+    Metric,
+    /// `diverged`: `true` or `false`, never blank.
+    Diverged,
+    /// `t_diverged`: a number (s), blank unless the plant diverged.
+    TDiverged,
+    /// `pass`: `true` or `false`, blank when the scenario has no `[spec]`.
+    Pass,
+}
+
+/// The columns of `plants.csv` for these sampled columns, in order, with their kinds.
+pub fn columns(param_columns: &[String]) -> Vec<(String, ColumnKind)> {
+    let mut cols = vec![(PLANT.to_string(), ColumnKind::Plant)];
+    cols.extend(
+        param_columns
+            .iter()
+            .map(|p| (p.clone(), ColumnKind::Parameter)),
+    );
+    cols.extend(column_names().into_iter().map(|m| (m, ColumnKind::Metric)));
+    cols.extend(TRAILING.map(|(n, k)| (n.to_string(), k)));
+    cols
+}
 
 /// The header of `plants.csv` for these sampled columns.
 pub fn header(param_columns: &[String]) -> String {
-    let mut cols = vec!["plant".to_string()];
-    cols.extend(param_columns.iter().cloned());
-    cols.extend(column_names());
-    cols.extend(TRAILING.map(String::from));
-    cols.join(",")
+    let names: Vec<String> = columns(param_columns).into_iter().map(|(n, _)| n).collect();
+    names.join(",")
 }
 
 /// One CSV line (with its newline).
@@ -163,6 +197,15 @@ mod tests {
         assert_eq!(
             header(&["a_1".into()]).split(',').count(),
             1 + 1 + MetricColumn::COUNT + 3
+        );
+        let kinds: Vec<ColumnKind> = columns(&["a_1".into()]).iter().map(|c| c.1).collect();
+        assert_eq!(kinds[..2], [ColumnKind::Plant, ColumnKind::Parameter]);
+        assert!(kinds[2..2 + MetricColumn::COUNT]
+            .iter()
+            .all(|k| *k == ColumnKind::Metric));
+        assert_eq!(
+            kinds[2 + MetricColumn::COUNT..],
+            [ColumnKind::Diverged, ColumnKind::TDiverged, ColumnKind::Pass]
         );
     }
 }

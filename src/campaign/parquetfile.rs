@@ -1,0 +1,339 @@
+//! `plants.parquet`: the rows of `plants.csv` as a Parquet table, written by stage 1 of the
+//! aggregation ([`super::rows`]) beside `plants.csv`, from the same numbers.
+//!
+//! One column per column of `plants.csv`, same names, same order ([`table::columns`]); the
+//! type follows from the column's [`ColumnKind`]:
+//!
+//! | kind | Parquet type | null where `plants.csv` is blank |
+//! | --- | --- | --- |
+//! | `plant` | `INT64`, required | never blank |
+//! | sampled parameter | `DOUBLE`, required | never blank |
+//! | metric column | `DOUBLE`, optional | a diverged plant |
+//! | `diverged` | `BOOLEAN`, required | never blank |
+//! | `t_diverged` | `DOUBLE`, optional | a plant that did not diverge |
+//! | `pass` | `BOOLEAN`, optional | every plant when there is no `[spec]` |
+//!
+//! A `DOUBLE` holds the very `f64` that `plants.csv` prints in shortest round-trip form, so
+//! parsing the CSV cell gives the same bits.
+//!
+//! Encoding: `DOUBLE` columns `BYTE_STREAM_SPLIT`, `plant` `DELTA_BINARY_PACKED`, booleans
+//! `PLAIN`, no dictionaries; every page compressed with one codec, gzip ([`GZIP_LEVEL`]:
+//! the deflate code is already in the build, for PNG; random `f64` mantissas compress little
+//! whatever the codec, their exponent bytes a lot once split); version-1 data pages; page statistics and page indexes as the `parquet` crate writes
+//! them by default; no bloom filters.
+//!
+//! Row groups end at global plant indices that are multiples of [`ROW_GROUP`] (and at the
+//! end of the file), whatever the chunks, shards or inputs the rows came from; a row group
+//! is written as soon as its last row arrives, so at most one row group is held in memory
+//! (≈ 8 bytes per cell). The writer has no clock and no randomness: the same rows give the
+//! same bytes, so a merge of shards gives the same file as the unsharded run.
+
+use super::error::{io, CampaignError};
+use super::table::{self, ColumnKind};
+use crate::metric::MetricColumn;
+use parquet::basic::{Compression, Encoding, GzipLevel, Repetition, Type as Physical};
+use parquet::data_type::{BoolType, DataType, DoubleType, Int64Type};
+use parquet::errors::ParquetError;
+use parquet::file::properties::{WriterProperties, WriterVersion};
+use parquet::file::writer::{SerializedFileWriter, SerializedRowGroupWriter};
+use parquet::schema::types::{ColumnPath, Type};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// The file's name in a campaign's output.
+pub const FILE: &str = "plants.parquet";
+/// Plants per row group: row groups end at global plant indices that are multiples of it.
+pub const ROW_GROUP: usize = 1 << 16;
+/// The gzip (deflate) level of every page: the fastest; higher levels gain about 1 %.
+pub const GZIP_LEVEL: u32 = 1;
+
+/// The rows of one row group, column by column, until it is written.
+#[derive(Default)]
+struct Group {
+    plant: Vec<i64>,
+    /// The sampled parameters, then the metric columns (a metric only for plants that did
+    /// not diverge: the others are null).
+    numbers: Vec<Vec<f64>>,
+    diverged: Vec<bool>,
+    t_diverged: Vec<Option<f64>>,
+    pass: Vec<Option<bool>>,
+}
+
+/// `plants.parquet` being written, one row at a time in plant order.
+pub struct PlantsParquet {
+    path: PathBuf,
+    writer: SerializedFileWriter<BufWriter<File>>,
+    kinds: Vec<ColumnKind>,
+    n_params: usize,
+    group_rows: usize,
+    group: Group,
+}
+
+fn parquet_err(p: &Path) -> impl Fn(ParquetError) -> CampaignError + '_ {
+    move |e| CampaignError::Io(p.to_path_buf(), std::io::Error::other(e.to_string()))
+}
+
+impl PlantsParquet {
+    /// Creates `path` for a table with these sampled columns.
+    pub fn create(path: &Path, param_columns: &[String]) -> Result<Self, CampaignError> {
+        Self::with_row_group(path, param_columns, ROW_GROUP)
+    }
+
+    /// [`create`](Self::create) with row groups of `group_rows` plants (tests use small ones).
+    pub fn with_row_group(
+        path: &Path,
+        param_columns: &[String],
+        group_rows: usize,
+    ) -> Result<Self, CampaignError> {
+        let columns = table::columns(param_columns);
+        let err = parquet_err(path);
+        let fields = columns
+            .iter()
+            .map(|(name, kind)| {
+                let (physical, repetition) = parquet_type(*kind);
+                Type::primitive_type_builder(name, physical)
+                    .with_repetition(repetition)
+                    .build()
+                    .map(Arc::new)
+            })
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(&err)?;
+        let schema = Type::group_type_builder("schema")
+            .with_fields(fields)
+            .build()
+            .map_err(&err)?;
+        let level = GzipLevel::try_new(GZIP_LEVEL).map_err(&err)?;
+        let mut props = WriterProperties::builder()
+            .set_writer_version(WriterVersion::PARQUET_1_0)
+            .set_compression(Compression::GZIP(level))
+            .set_dictionary_enabled(false);
+        for (name, kind) in &columns {
+            let encoding = match parquet_type(*kind).0 {
+                Physical::DOUBLE => Encoding::BYTE_STREAM_SPLIT,
+                Physical::INT64 => Encoding::DELTA_BINARY_PACKED,
+                _ => Encoding::PLAIN,
+            };
+            props = props.set_column_encoding(ColumnPath::from(name.as_str()), encoding);
+        }
+        let file = File::create(path).map_err(io(path))?;
+        let writer = SerializedFileWriter::new(
+            BufWriter::with_capacity(1 << 18, file),
+            Arc::new(schema),
+            Arc::new(props.build()),
+        )
+        .map_err(&err)?;
+        let n_params = param_columns.len();
+        Ok(Self {
+            path: path.to_path_buf(),
+            writer,
+            kinds: columns.into_iter().map(|(_, k)| k).collect(),
+            n_params,
+            group_rows: group_rows.max(1),
+            group: Group {
+                numbers: vec![Vec::new(); n_params + MetricColumn::COUNT],
+                ..Group::default()
+            },
+        })
+    }
+
+    /// Appends plant `plant`'s row: `number(c)` is numeric column `c` (the sampled
+    /// parameters, then the metric columns, as in [`super::chunkfile`]); a diverged plant's
+    /// metrics are not asked for (they are null). Plants must come in order.
+    pub fn push(
+        &mut self,
+        plant: usize,
+        number: impl Fn(usize) -> f64,
+        diverged: bool,
+        t_diverged: Option<f64>,
+        pass: Option<bool>,
+    ) -> Result<(), CampaignError> {
+        let g = &mut self.group;
+        g.plant.push(plant as i64);
+        for (c, col) in g.numbers.iter_mut().enumerate() {
+            if c < self.n_params || !diverged {
+                col.push(number(c));
+            }
+        }
+        g.diverged.push(diverged);
+        g.t_diverged.push(t_diverged);
+        g.pass.push(pass);
+        if (plant + 1) % self.group_rows == 0 {
+            self.write_group()?;
+        }
+        Ok(())
+    }
+
+    /// Writes the last row group and the footer.
+    pub fn finish(mut self) -> Result<(), CampaignError> {
+        self.write_group()?;
+        let err = parquet_err(&self.path);
+        let mut out = self.writer.into_inner().map_err(&err)?;
+        out.flush().map_err(io(&self.path))
+    }
+
+    /// Writes the rows held as one row group, column by column in the table's order.
+    fn write_group(&mut self) -> Result<(), CampaignError> {
+        let g = std::mem::take(&mut self.group);
+        if g.plant.is_empty() {
+            self.group = g;
+            return Ok(());
+        }
+        let err = parquet_err(&self.path);
+        let mut rg = self.writer.next_row_group().map_err(&err)?;
+        let metric_defs: Vec<i16> = g.diverged.iter().map(|d| i16::from(!d)).collect();
+        let mut numbers = g.numbers.iter();
+        for kind in &self.kinds {
+            let r = match kind {
+                ColumnKind::Plant => column::<Int64Type, _>(&mut rg, &g.plant, None),
+                ColumnKind::Parameter => {
+                    column::<DoubleType, _>(&mut rg, next(&mut numbers), None)
+                }
+                ColumnKind::Metric => {
+                    column::<DoubleType, _>(&mut rg, next(&mut numbers), Some(&metric_defs))
+                }
+                ColumnKind::Diverged => column::<BoolType, _>(&mut rg, &g.diverged, None),
+                ColumnKind::TDiverged => optional::<DoubleType, _>(&mut rg, &g.t_diverged),
+                ColumnKind::Pass => optional::<BoolType, _>(&mut rg, &g.pass),
+            };
+            r.map_err(&err)?;
+        }
+        rg.close().map_err(&err)?;
+        // The buffers' capacity is kept for the next group.
+        let mut g = g;
+        g.plant.clear();
+        g.numbers.iter_mut().for_each(Vec::clear);
+        g.diverged.clear();
+        g.t_diverged.clear();
+        g.pass.clear();
+        self.group = g;
+        Ok(())
+    }
+}
+
+/// The Parquet type of a column of this kind (see the module docs).
+fn parquet_type(kind: ColumnKind) -> (Physical, Repetition) {
+    match kind {
+        ColumnKind::Plant => (Physical::INT64, Repetition::REQUIRED),
+        ColumnKind::Parameter => (Physical::DOUBLE, Repetition::REQUIRED),
+        ColumnKind::Metric | ColumnKind::TDiverged => (Physical::DOUBLE, Repetition::OPTIONAL),
+        ColumnKind::Diverged => (Physical::BOOLEAN, Repetition::REQUIRED),
+        ColumnKind::Pass => (Physical::BOOLEAN, Repetition::OPTIONAL),
+    }
+}
+
+fn next<'a>(numbers: &mut std::slice::Iter<'a, Vec<f64>>) -> &'a [f64] {
+    numbers
+        .next()
+        .expect("one numeric column per parameter and metric column")
+}
+
+/// Writes the next column of `rg`: `values` (the non-null ones), `defs` (1 present, 0 null)
+/// for an optional column.
+fn column<T: DataType, W: Write + Send>(
+    rg: &mut SerializedRowGroupWriter<'_, W>,
+    values: &[T::T],
+    defs: Option<&[i16]>,
+) -> Result<(), ParquetError> {
+    let mut col = rg
+        .next_column()?
+        .ok_or_else(|| ParquetError::General("the schema has fewer columns".into()))?;
+    col.typed::<T>().write_batch(values, defs, None)?;
+    col.close()
+}
+
+/// An optional column from its cells.
+fn optional<T: DataType, W: Write + Send>(
+    rg: &mut SerializedRowGroupWriter<'_, W>,
+    cells: &[Option<T::T>],
+) -> Result<(), ParquetError>
+where
+    T::T: Copy,
+{
+    let values: Vec<T::T> = cells.iter().flatten().copied().collect();
+    let defs: Vec<i16> = cells.iter().map(|c| i16::from(c.is_some())).collect();
+    column::<T, W>(rg, &values, Some(&defs))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    use parquet::record::Field;
+
+    /// Plant k's numeric column c, its divergence and pass (some of each kind, a NaN metric).
+    fn number(k: usize, c: usize) -> f64 {
+        if c == 3 && k == 13 {
+            f64::NAN
+        } else {
+            (k as f64 + 0.1) / (c as f64 + 3.0)
+        }
+    }
+    fn diverged(k: usize) -> bool {
+        k % 5 == 0
+    }
+    fn pass(k: usize) -> Option<bool> {
+        (k % 7 != 0).then_some(k % 3 == 0)
+    }
+
+    fn write(path: &Path, params: &[String], plants: std::ops::Range<usize>, group: usize) {
+        let mut w = PlantsParquet::with_row_group(path, params, group).unwrap();
+        for k in plants {
+            let t = diverged(k).then_some(k as f64 * 1e-4);
+            w.push(k, |c| number(k, c), diverged(k), t, pass(k)).unwrap();
+        }
+        w.finish().unwrap();
+    }
+
+    /// Row groups end at multiples of the group size of the global plant index; every cell
+    /// reads back as written (bit for bit, nulls where the CSV is blank); the same rows
+    /// give the same bytes.
+    #[test]
+    fn row_groups_at_global_plant_boundaries_and_cells_read_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let params = vec!["actual.mass_1".to_string(), "x".to_string()];
+        let (a, b) = (dir.path().join("a.parquet"), dir.path().join("b.parquet"));
+        write(&a, &params, 10..40, 8);
+        write(&b, &params, 10..40, 8);
+        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+
+        let r = SerializedFileReader::new(File::open(&a).unwrap()).unwrap();
+        let groups: Vec<i64> = r.metadata().row_groups().iter().map(|g| g.num_rows()).collect();
+        assert_eq!(groups, [6, 8, 8, 8], "10..16, 16..24, 24..32, 32..40");
+        let names: Vec<String> = table::columns(&params).into_iter().map(|c| c.0).collect();
+        let mut k = 10;
+        for row in r.get_row_iter(None).unwrap() {
+            let row = row.unwrap();
+            let cells: Vec<(&String, &Field)> = row.get_column_iter().collect();
+            assert_eq!(cells.len(), names.len());
+            for (i, (name, cell)) in cells.into_iter().enumerate() {
+                assert_eq!(name, &names[i]);
+                let want = match i {
+                    0 => Field::Long(k as i64),
+                    i if i <= params.len() => Field::Double(number(k, i - 1)),
+                    i if i <= params.len() + MetricColumn::COUNT => {
+                        if diverged(k) {
+                            Field::Null
+                        } else {
+                            Field::Double(number(k, i - 1))
+                        }
+                    }
+                    i if i == names.len() - 3 => Field::Bool(diverged(k)),
+                    i if i == names.len() - 2 => match diverged(k) {
+                        true => Field::Double(k as f64 * 1e-4),
+                        false => Field::Null,
+                    },
+                    _ => pass(k).map_or(Field::Null, Field::Bool),
+                };
+                let same = match (cell, &want) {
+                    (Field::Double(x), Field::Double(y)) => x.to_bits() == y.to_bits(),
+                    (x, y) => x == y,
+                };
+                assert!(same, "plant {k}, {name}: {cell:?}, expected {want:?}");
+            }
+            k += 1;
+        }
+        assert_eq!(k, 40);
+    }
+}
