@@ -50,7 +50,7 @@ fn read(p: &Path) -> Vec<u8> {
 }
 
 fn assert_same_outputs(a: &Path, b: &Path, what: &str) {
-    for f in ["plants.csv", "summary.json"] {
+    for f in ["plants.csv", "plants.parquet", "summary.json"] {
         assert!(
             read(&a.join(f)) == read(&b.join(f)),
             "{what}: {f} differs between {} and {}",

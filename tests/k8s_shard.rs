@@ -73,7 +73,7 @@ fn job_completion_index_selects_the_same_plants_as_shard() {
         let range = plant_range(&by_env);
         assert_eq!(range, plant_range(&by_flag), "shard {s}");
         assert_eq!(range, (8 * index, 8 * index + 8), "shard {s}");
-        for f in ["plants.csv", "summary.json"] {
+        for f in ["plants.csv", "plants.parquet", "summary.json"] {
             assert!(
                 read(&by_flag.join(f)) == read(&by_env.join(f)),
                 "shard {s}: {f} differs between --shard and JOB_COMPLETION_INDEX"

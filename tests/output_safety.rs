@@ -82,10 +82,14 @@ fn read(p: &Path) -> Vec<u8> {
     std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
-/// `a` and `b` hold the same campaign result (plants.csv, summary.json and the histogram
-/// tables; report.html and manifest.json carry wall times).
+/// `a` and `b` hold the same campaign result (plants.csv, plants.parquet, summary.json and
+/// the histogram tables; report.html and manifest.json carry wall times).
 fn assert_same_result(a: &Path, b: &Path, what: &str) {
-    let mut files = vec!["plants.csv".to_string(), "summary.json".to_string()];
+    let mut files = vec![
+        "plants.csv".to_string(),
+        "plants.parquet".to_string(),
+        "summary.json".to_string(),
+    ];
     for e in std::fs::read_dir(a.join("histograms")).unwrap() {
         let n = e.unwrap().file_name().to_string_lossy().into_owned();
         if n.ends_with(".csv") {

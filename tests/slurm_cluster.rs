@@ -300,7 +300,7 @@ fn read(p: &Path) -> Vec<u8> {
 }
 
 fn assert_same_as_unsharded(merged: &Path, what: &str) {
-    for f in ["plants.csv", "summary.json"] {
+    for f in ["plants.csv", "plants.parquet", "summary.json"] {
         assert!(
             read(&merged.join(f)) == read(&reference().join(f)),
             "{what}: {f} of {} differs from the unsharded run",

@@ -1,12 +1,12 @@
 //! From chunk files (or shard `plants.csv` files) to the campaign's outputs: `plants.csv`,
-//! `summary.json`, `histograms/` and `report.html`.
+//! `plants.parquet`, `summary.json`, `histograms/` and `report.html`.
 //!
 //! [`aggregate`] runs in stages:
 //!
-//! 1. **Stream** ([`super::rows`]): the rows are read once, copied into `plants.csv` and
-//!    split into one binary column file per numeric column, while divergences, passes and
-//!    the worst plants are counted (a run's chunks without parsing text; a shard's rows
-//!    parsed and checked).
+//! 1. **Stream** ([`super::rows`]): the rows are read once, copied into `plants.csv`,
+//!    written into `plants.parquet` and split into one binary column file per numeric
+//!    column, while divergences, passes and the worst plants are counted (a run's chunks
+//!    without parsing text; a shard's rows parsed and checked).
 //! 2. **Statistics and figures**: each metric column, loaded alone from its file, is sorted
 //!    once; its quantiles, histogram and ranks come from that sort ([`column_statistics`],
 //!    columns in parallel as far as [`ranking::AGGREGATE_MEMORY`] allows). Then the Spearman ranking
@@ -14,6 +14,9 @@
 //!    time ([`super::ranking`]), and a scatter plot of each metric against its most
 //!    influential parameter ([`scatter_figures`]).
 //! 3. **Summary** (`summary.json`) and **report** (`report.html`).
+//!
+//! `plants.parquet` holds the same values as `plants.csv` (read back and compared cell by
+//! cell in `tests/parquet.rs`); the summary and the report come from the CSV's numbers.
 //!
 //! Because everything is computed from the numbers of `plants.csv` (shortest round-trip
 //! text), an unsharded run and a merge of shards produce the same bytes.
@@ -55,6 +58,8 @@ pub fn aggregate(
     let dir = stage.path(COLUMNS_DIR);
     let streamed = rows::stream(stage, dir, inputs, &params, &range, spec)?;
     fault::point("after-plants-csv");
+    // The last Parquet row group's buffers.
+    release_freed_memory();
     let cols = &streamed.columns;
     let n = range.len();
     let (metrics, histograms, ranks) = column_statistics(stage, cols, spec, n)?;

@@ -187,9 +187,7 @@ impl PlantsParquet {
         for kind in &self.kinds {
             let r = match kind {
                 ColumnKind::Plant => column::<Int64Type, _>(&mut rg, &g.plant, None),
-                ColumnKind::Parameter => {
-                    column::<DoubleType, _>(&mut rg, next(&mut numbers), None)
-                }
+                ColumnKind::Parameter => column::<DoubleType, _>(&mut rg, next(&mut numbers), None),
                 ColumnKind::Metric => {
                     column::<DoubleType, _>(&mut rg, next(&mut numbers), Some(&metric_defs))
                 }
@@ -281,7 +279,8 @@ mod tests {
         let mut w = PlantsParquet::with_row_group(path, params, group).unwrap();
         for k in plants {
             let t = diverged(k).then_some(k as f64 * 1e-4);
-            w.push(k, |c| number(k, c), diverged(k), t, pass(k)).unwrap();
+            w.push(k, |c| number(k, c), diverged(k), t, pass(k))
+                .unwrap();
         }
         w.finish().unwrap();
     }
@@ -299,7 +298,12 @@ mod tests {
         assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
 
         let r = SerializedFileReader::new(File::open(&a).unwrap()).unwrap();
-        let groups: Vec<i64> = r.metadata().row_groups().iter().map(|g| g.num_rows()).collect();
+        let groups: Vec<i64> = r
+            .metadata()
+            .row_groups()
+            .iter()
+            .map(|g| g.num_rows())
+            .collect();
         assert_eq!(groups, [6, 8, 8, 8], "10..16, 16..24, 24..32, 32..40");
         let names: Vec<String> = table::columns(&params).into_iter().map(|c| c.0).collect();
         let mut k = 10;

@@ -205,7 +205,11 @@ mod tests {
             .all(|k| *k == ColumnKind::Metric));
         assert_eq!(
             kinds[2 + MetricColumn::COUNT..],
-            [ColumnKind::Diverged, ColumnKind::TDiverged, ColumnKind::Pass]
+            [
+                ColumnKind::Diverged,
+                ColumnKind::TDiverged,
+                ColumnKind::Pass
+            ]
         );
     }
 }
