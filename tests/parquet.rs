@@ -114,7 +114,9 @@ fn plants_parquet_equals_plants_csv_cell_by_cell() {
     let nulls = assert_parquet_equals_csv(&div);
     let metric_cols = edfj_mc::metric::MetricColumn::COUNT;
     assert!(
-        nulls.metric > 0 && nulls.metric % metric_cols == 0 && nulls.metric < 32 * metric_cols,
+        nulls.metric > 0
+            && nulls.metric.is_multiple_of(metric_cols)
+            && nulls.metric < 32 * metric_cols,
         "{nulls:?}"
     );
     assert_eq!(

@@ -82,7 +82,7 @@ impl PlantsParquet {
     }
 
     /// [`create`](Self::create) with row groups of `group_rows` plants (tests use small ones).
-    pub fn with_row_group(
+    fn with_row_group(
         path: &Path,
         param_columns: &[String],
         group_rows: usize,
@@ -159,7 +159,7 @@ impl PlantsParquet {
         g.diverged.push(diverged);
         g.t_diverged.push(t_diverged);
         g.pass.push(pass);
-        if (plant + 1) % self.group_rows == 0 {
+        if (plant + 1).is_multiple_of(self.group_rows) {
             self.write_group()?;
         }
         Ok(())
@@ -175,7 +175,7 @@ impl PlantsParquet {
 
     /// Writes the rows held as one row group, column by column in the table's order.
     fn write_group(&mut self) -> Result<(), CampaignError> {
-        let g = std::mem::take(&mut self.group);
+        let mut g = std::mem::take(&mut self.group);
         if g.plant.is_empty() {
             self.group = g;
             return Ok(());
@@ -199,7 +199,6 @@ impl PlantsParquet {
         }
         rg.close().map_err(&err)?;
         // The buffers' capacity is kept for the next group.
-        let mut g = g;
         g.plant.clear();
         g.numbers.iter_mut().for_each(Vec::clear);
         g.diverged.clear();
@@ -269,10 +268,10 @@ mod tests {
         }
     }
     fn diverged(k: usize) -> bool {
-        k % 5 == 0
+        k.is_multiple_of(5)
     }
     fn pass(k: usize) -> Option<bool> {
-        (k % 7 != 0).then_some(k % 3 == 0)
+        (!k.is_multiple_of(7)).then_some(k.is_multiple_of(3))
     }
 
     fn write(path: &Path, params: &[String], plants: std::ops::Range<usize>, group: usize) {
