@@ -7,11 +7,16 @@
 //! - a symbolic scalar that records the operations, from which the WGSL step code is
 //!   generated (the GPU backend).
 //!
+//! For `f64`, exp, sin and cos are the project's own [`kernels`] (within 1 ulp), written once
+//! for one plant and for vectors of plants, so that both compute the same bits.
+//!
 //! Everything the equations need is here: arithmetic, `exp`, `sin`, `cos`, `sqrt`, `abs`,
 //! comparisons that yield a [`Real::Mask`], and [`Real::select`] in place of branches on
 //! values (a branch cannot differ between the lanes of one vector). `Real` deliberately
 //! has no ordering and no conversion back to `f64`: those exist only for one plant
 //! ([`Scalar`]).
+
+pub mod kernels;
 
 use std::fmt::Debug;
 use std::ops::{
@@ -95,7 +100,7 @@ pub trait Scalar: Real<Mask = bool> + PartialOrd {
 }
 
 macro_rules! scalar_real {
-    ($t:ty, $name:literal) => {
+    ($t:ty, $name:literal, $exp:path, $sin:path, $cos:path) => {
         impl Real for $t {
             type Mask = bool;
             #[inline(always)]
@@ -108,15 +113,15 @@ macro_rules! scalar_real {
             }
             #[inline(always)]
             fn exp(self) -> Self {
-                <$t>::exp(self)
+                $exp(self)
             }
             #[inline(always)]
             fn sin(self) -> Self {
-                <$t>::sin(self)
+                $sin(self)
             }
             #[inline(always)]
             fn cos(self) -> Self {
-                <$t>::cos(self)
+                $cos(self)
             }
             #[inline(always)]
             fn sqrt(self) -> Self {
@@ -166,5 +171,32 @@ macro_rules! scalar_real {
     };
 }
 
-scalar_real!(f64, "f64");
-scalar_real!(f32, "f32");
+// f64 uses the project's own kernels, which the SIMD lane types share bit for bit; f32 (the
+// precision compared with the GPU) keeps the standard library's functions.
+scalar_real!(
+    f64,
+    "f64",
+    kernels::exp::<f64>,
+    kernels::sin::<f64>,
+    kernels::cos::<f64>
+);
+scalar_real!(f32, "f32", f32::exp, f32::sin, f32::cos);
+
+impl kernels::KernelReal for f64 {
+    #[inline(always)]
+    fn pow2i(k: f64) -> f64 {
+        kernels::pow2i_bits(k)
+    }
+    #[inline(always)]
+    fn int_bit(n: f64, b: u32) -> bool {
+        kernels::int_bit_bits(n, b)
+    }
+    #[inline(always)]
+    fn map_where(self, m: bool, f: fn(f64) -> f64) -> f64 {
+        if m {
+            f(self)
+        } else {
+            self
+        }
+    }
+}

@@ -1,0 +1,351 @@
+//! exp, sin and cos in f64, written once over [`KernelReal`] so that one plant (`f64`) and a
+//! vector of plants in SIMD lanes compute exactly the same bits.
+//!
+//! Only IEEE +, −, ×, comparisons, selects and exact integer-valued helpers are used (Rust
+//! never contracts a·b + c into a fused multiply-add), so every lane of a vector equals the
+//! scalar result on its own argument: this is what lets `replay` reproduce a campaign's
+//! metrics exactly whichever path computed them.
+//!
+//! - `exp`: x = k ln2 + r with Cody–Waite reduction (ln2 in two parts, the first with 32
+//!   significant bits so that k·ln2_hi is exact), e^r = 1 + r + r²P(r) with P a degree-10
+//!   fit (|r| ≤ ln2/2, error below 4·10⁻¹⁹) evaluated by Estrin's scheme, 2^k built from
+//!   exponent bits in two factors (correct gradual underflow down to subnormal results, and
+//!   overflow to +∞).
+//!   Arguments are clamped to [−746, 710], beyond which the result is 0 or +∞; NaN stays NaN.
+//! - `sin`, `cos`: x = n π/2 + y with n = round(2x/π), the remainder kept as a double-double
+//!   y = y0 + y1: π/2 in two parts (fdlibm's first round), or, where x is so close to a
+//!   multiple of π/2 that this loses accuracy, in four parts with exact two-sums; then
+//!   fdlibm's `__kernel_sin`/`__kernel_cos` polynomials on |y| ≤ π/4 and the quadrant
+//!   n mod 4. Valid for |x| ≤ 2^20 rad; larger arguments go to the standard library's
+//!   sin/cos lane by lane (the same function in the scalar and the vector path).
+//!
+//! Measured against the correctly rounded results of the standard library (`tests` below):
+//! at most 1 ulp for exp over [−745, 709] and for sin/cos over |x| ≤ 2^20.
+//! Integer-valued numbers are rounded with the 1.5·2^52 trick: (x + 1.5·2^52) − 1.5·2^52 is x
+//! rounded to the nearest integer (ties to even) for |x| < 2^51.
+
+use super::Real;
+
+/// What the kernels need beyond [`Real`]: exact helpers on integer-valued numbers and a
+/// lane-by-lane fallback.
+pub trait KernelReal: Real {
+    /// 2^k for integer-valued k in [−1022, 1023] (exact).
+    fn pow2i(k: Self) -> Self;
+    /// Where integer-valued n (|n| < 2^51) has bit `b` (0 or 1) of its two's complement set.
+    fn int_bit(n: Self, b: u32) -> Self::Mask;
+    /// `self` with `f` applied to the lanes where `m` holds (one plant: `f(self)` if `m`).
+    fn map_where(self, m: Self::Mask, f: fn(f64) -> f64) -> Self;
+}
+
+/// 1.5·2^52: adding and subtracting it rounds to an integer.
+pub const TO_INT: f64 = 6755399441055744.0;
+
+/// x rounded to the nearest integer (ties to even), for |x| < 2^51.
+#[inline(always)]
+pub fn round_int<T: Real>(x: T) -> T {
+    (x + T::c(TO_INT)) - T::c(TO_INT)
+}
+
+/// 2^k by its exponent bits, for integer-valued k in [−1022, 1023]: the bits of
+/// k + 1023 + 1.5·2^52 are those of 1.5·2^52 plus k + 1023.
+#[inline(always)]
+pub fn pow2i_bits(k: f64) -> f64 {
+    let biased = (k + (1023.0 + TO_INT))
+        .to_bits()
+        .wrapping_sub(TO_INT.to_bits());
+    f64::from_bits(biased << 52)
+}
+
+/// Bit `b` of integer-valued n (|n| < 2^51), from the low bits of n + 1.5·2^52.
+#[inline(always)]
+pub fn int_bit_bits(n: f64, b: u32) -> bool {
+    ((n + TO_INT).to_bits() >> b) & 1 == 1
+}
+
+const INV_LN2: f64 = std::f64::consts::LOG2_E;
+const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+/// e^x overflows above this (e^709.79 > f64::MAX); clamping here keeps k ≤ 1025.
+const EXP_HI: f64 = 710.0;
+/// e^x rounds to 0 below this (e^−745.14 < half the smallest subnormal).
+const EXP_LO: f64 = -746.0;
+/// P(r) ≈ (e^r − 1 − r)/r² on |r| ≤ ln2/2: Chebyshev fit of degree 10 (mpmath), whose
+/// error in e^r is below 4·10⁻¹⁹ relative (`docs/performance.md` has the fit) with these double coefficients.
+const EXP_P: [f64; 11] = [
+    0.5,
+    0.1666666666666667,
+    0.04166666666666667,
+    0.008333333333326136,
+    0.0013888888888883748,
+    0.00019841269874820627,
+    2.4801587325547743e-05,
+    2.7557255400206422e-06,
+    2.75572736431103e-07,
+    2.5105217004720745e-08,
+    2.0914686968086876e-09,
+];
+
+/// e^x.
+#[inline(always)]
+pub fn exp<T: KernelReal>(x: T) -> T {
+    let x = T::select(x.gt(T::c(EXP_HI)), T::c(EXP_HI), x);
+    let x = T::select(x.lt(T::c(EXP_LO)), T::c(EXP_LO), x);
+    let k = round_int(x * T::c(INV_LN2));
+    let hi = x - k * T::c(LN2_HI); // exact: k·LN2_HI has ≤ 43 bits, Sterbenz
+    let r = hi - k * T::c(LN2_LO);
+    // P by Estrin's scheme (short dependency chains: the kernel is latency-bound).
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let r8 = r4 * r4;
+    let a0 = T::c(EXP_P[0]) + T::c(EXP_P[1]) * r;
+    let a1 = T::c(EXP_P[2]) + T::c(EXP_P[3]) * r;
+    let a2 = T::c(EXP_P[4]) + T::c(EXP_P[5]) * r;
+    let a3 = T::c(EXP_P[6]) + T::c(EXP_P[7]) * r;
+    let a4 = T::c(EXP_P[8]) + T::c(EXP_P[9]) * r;
+    let b0 = a0 + a1 * r2;
+    let b1 = a2 + a3 * r2;
+    let b2 = a4 + T::c(EXP_P[10]) * r2;
+    let p = (b0 + b1 * r4) + b2 * r8;
+    let y = T::one() + (r + r2 * p);
+    // 2^k = 2^k1 · 2^k2 with both factors normal for every k in [−1077, 1025]: gradual
+    // underflow down to subnormal results, overflow to +∞.
+    let k1 = round_int(k * T::c(0.5));
+    let k2 = k - k1;
+    y * T::pow2i(k1) * T::pow2i(k2)
+}
+
+const INV_PIO2: f64 = f64::from_bits(0x3fe4_5f30_6dc9_c883);
+const PIO2_1: f64 = f64::from_bits(0x3ff9_21fb_5440_0000);
+const PIO2_1T: f64 = f64::from_bits(0x3dd0_b461_1a62_6331);
+const PIO2_2: f64 = f64::from_bits(0x3dd0_b461_1a60_0000);
+const PIO2_3: f64 = f64::from_bits(0x3ba3_198a_2e00_0000);
+const PIO2_3T: f64 = f64::from_bits(0x397b_839a_2520_49c1);
+/// Largest |x| reduced here; beyond it the standard library's sin/cos take over.
+pub const TRIG_MAX: f64 = 1_048_576.0;
+
+/// a + b = s + e exactly (Knuth's two-sum, no condition on the magnitudes).
+#[inline(always)]
+fn two_sum<T: Real>(a: T, b: T) -> (T, T) {
+    let s = a + b;
+    let bb = s - a;
+    let e = (a - (s - bb)) + (b - bb);
+    (s, e)
+}
+
+/// x = n π/2 + y0 + y1 with |y0 + y1| ≲ π/4, for |x| ≤ [`TRIG_MAX`]: the first round of
+/// fdlibm's reduction (π/2 = PIO2_1 + PIO2_1T, 33 + 53 bits), whose error of about
+/// n·1.3·10⁻²⁶ is below 0.01 ulp of y0 unless x lies within 2⁻²⁶|x| of a multiple of π/2;
+/// such lanes take [`reduce_pio2_fine`] (each lane's result depends on its own argument only).
+#[inline(always)]
+fn reduce_pio2<T: KernelReal>(x: T) -> (T, T, T) {
+    let n = round_int(x * T::c(INV_PIO2));
+    let r = x - n * T::c(PIO2_1); // exact: n has ≤ 20 bits and PIO2_1 33, Sterbenz
+    let w = n * T::c(PIO2_1T);
+    let y0 = r - w;
+    let y1 = (r - y0) - w;
+    let fine = y0.abs().lt(x.abs() * T::c(TRIG_CANCEL));
+    if T::any(fine) {
+        let (f0, f1) = reduce_pio2_fine(x, n);
+        (n, T::select(fine, f0, y0), T::select(fine, f1, y1))
+    } else {
+        (n, y0, y1)
+    }
+}
+
+/// Below this fraction of |x|, the remainder y0 takes the fine reduction (2⁻²⁶).
+const TRIG_CANCEL: f64 = 1.0 / 67_108_864.0;
+
+/// x − n π/2 = y0 + y1 with π/2 in four parts (three of 33 bits and a tail) and exact
+/// two-sums: accurate to about 10⁻³⁰ absolute whatever the cancellation.
+#[inline(always)]
+fn reduce_pio2_fine<T: Real>(x: T, n: T) -> (T, T) {
+    // n has ≤ 20 bits and each PIO2_k 33: the products are exact, and so is the first
+    // difference (Sterbenz).
+    let a = x - n * T::c(PIO2_1);
+    let (s, e) = two_sum(a, -(n * T::c(PIO2_2)));
+    let e = (e - n * T::c(PIO2_3)) - n * T::c(PIO2_3T);
+    two_sum(s, e)
+}
+
+/// fdlibm's `__kernel_sin(x, y, 1)`: sin(x + y) for |x| ≤ π/4, |y| ≪ ulp(x).
+#[inline(always)]
+fn kernel_sin<T: Real>(x: T, y: T) -> T {
+    const S1: f64 = f64::from_bits(0xbfc5_5555_5555_5549);
+    const S2: f64 = f64::from_bits(0x3f81_1111_1110_f8a6);
+    const S3: f64 = f64::from_bits(0xbf2a_01a0_19c1_61d5);
+    const S4: f64 = f64::from_bits(0x3ec7_1de3_57b1_fe7d);
+    const S5: f64 = f64::from_bits(0xbe5a_e5e6_8a2b_9ceb);
+    const S6: f64 = f64::from_bits(0x3de5_d93a_5acf_d57c);
+    let z = x * x;
+    let w = z * z;
+    let r = T::c(S2) + z * (T::c(S3) + z * T::c(S4)) + z * w * (T::c(S5) + z * T::c(S6));
+    let v = z * x;
+    x - ((z * (T::c(0.5) * y - v * r) - y) - v * T::c(S1))
+}
+
+/// fdlibm's `__kernel_cos(x, y)`: cos(x + y) for |x| ≤ π/4, |y| ≪ ulp(x).
+#[inline(always)]
+fn kernel_cos<T: Real>(x: T, y: T) -> T {
+    const C1: f64 = f64::from_bits(0x3fa5_5555_5555_554c);
+    const C2: f64 = f64::from_bits(0xbf56_c16c_16c1_5177);
+    const C3: f64 = f64::from_bits(0x3efa_01a0_19cb_1590);
+    const C4: f64 = f64::from_bits(0xbe92_7e4f_809c_52ad);
+    const C5: f64 = f64::from_bits(0x3e21_ee9e_bdb4_b1c4);
+    const C6: f64 = f64::from_bits(0xbda8_fae9_be88_38d4);
+    let z = x * x;
+    let w = z * z;
+    let r = z * (T::c(C1) + z * (T::c(C2) + z * T::c(C3)))
+        + w * w * (T::c(C4) + z * (T::c(C5) + z * T::c(C6)));
+    let hz = T::c(0.5) * z;
+    let w = T::one() - hz;
+    w + (((T::one() - w) - hz) + (z * r - x * y))
+}
+
+/// sin x (`cos_shift` = 0) or cos x = sin(x + π/2) (`cos_shift` = 1), by quadrant.
+#[inline(always)]
+fn sin_cos<T: KernelReal>(x: T, cos_shift: f64) -> T {
+    let (n, y0, y1) = reduce_pio2(x);
+    let q = n + T::c(cos_shift);
+    let s = kernel_sin(y0, y1);
+    let c = kernel_cos(y0, y1);
+    let v = T::select(T::int_bit(q, 0), c, s);
+    T::select(T::int_bit(q, 1), -v, v)
+}
+
+/// sin x.
+#[inline(always)]
+pub fn sin<T: KernelReal>(x: T) -> T {
+    let v = sin_cos(x, 0.0);
+    let big = x.abs().gt(T::c(TRIG_MAX));
+    if T::any(big) {
+        T::select(big, x.map_where(big, f64::sin), v)
+    } else {
+        v
+    }
+}
+
+/// cos x.
+#[inline(always)]
+pub fn cos<T: KernelReal>(x: T) -> T {
+    let v = sin_cos(x, 1.0);
+    let big = x.abs().gt(T::c(TRIG_MAX));
+    if T::any(big) {
+        T::select(big, x.map_where(big, f64::cos), v)
+    } else {
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Distance in units in the last place (0 when both are the same NaN-or-number).
+    fn ulps(a: f64, b: f64) -> u64 {
+        if a == b || (a.is_nan() && b.is_nan()) {
+            return 0;
+        }
+        let key = |x: f64| {
+            let i = x.to_bits() as i64;
+            if i < 0 {
+                i64::MIN - i
+            } else {
+                i
+            }
+        };
+        key(a).abs_diff(key(b))
+    }
+
+    /// Worst ulp distance from the standard library over `n` arguments from `gen`, and the
+    /// fraction of results that are bit-identical to it.
+    fn worst(
+        f: fn(f64) -> f64,
+        g: fn(f64) -> f64,
+        n: usize,
+        gen: &mut dyn FnMut() -> f64,
+    ) -> (u64, f64, f64) {
+        let (mut w, mut at, mut same) = (0, 0.0, 0);
+        for _ in 0..n {
+            let x = gen();
+            let d = ulps(f(x), g(x));
+            same += (d == 0) as usize;
+            if d > w {
+                (w, at) = (d, x);
+            }
+        }
+        (w, at, same as f64 / n as f64)
+    }
+
+    #[test]
+    fn exp_within_one_ulp() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+        for (lo, hi) in [(-745.0, 709.7), (-1.0, 1.0), (-40.0, 0.0), (-1e-8, 1e-8)] {
+            let (w, at, same) = worst(exp::<f64>, f64::exp, 400_000, &mut || rng.gen_range(lo..hi));
+            eprintln!("exp on [{lo}, {hi}]: worst {w} ulp at {at:e}, {same:.4} identical");
+            assert!(w <= 1, "exp({at:e}): {w} ulp from the standard library");
+        }
+        for (x, want) in [
+            (0.0, 1.0),
+            (-0.0, 1.0),
+            (f64::INFINITY, f64::INFINITY),
+            (f64::NEG_INFINITY, 0.0),
+            (709.8, f64::INFINITY),
+            (-746.0, 0.0),
+            (-1e300, 0.0),
+        ] {
+            assert_eq!(exp::<f64>(x), want, "exp({x})");
+        }
+        assert!(exp::<f64>(f64::NAN).is_nan());
+        assert!(ulps(exp::<f64>(1.0), std::f64::consts::E) <= 1);
+        // Gradual underflow: subnormal results agree with the standard library.
+        for x in [-708.5, -710.0, -720.3, -744.0, -745.1] {
+            assert!(ulps(exp::<f64>(x), f64::exp(x)) <= 1, "exp({x})");
+        }
+        assert_eq!(exp::<f64>(709.78), f64::exp(709.78));
+    }
+
+    #[test]
+    fn sin_cos_within_one_ulp() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(2);
+        for (lo, hi) in [
+            (-1e-6, 1e-6),
+            (-4.0, 4.0),
+            (-100.0, 100.0),
+            (-TRIG_MAX, TRIG_MAX),
+        ] {
+            for (name, f, g) in [
+                (
+                    "sin",
+                    sin::<f64> as fn(f64) -> f64,
+                    f64::sin as fn(f64) -> f64,
+                ),
+                ("cos", cos::<f64>, f64::cos),
+            ] {
+                let (w, at, same) = worst(f, g, 400_000, &mut || rng.gen_range(lo..hi));
+                eprintln!("{name} on [{lo}, {hi}]: worst {w} ulp at {at:e}, {same:.4} identical");
+                assert!(w <= 1, "{name}({at:e}): {w} ulp from the standard library");
+            }
+        }
+        // Near multiples of π/2, where the reduction cancels.
+        for k in (1..2000).chain((1..600).map(|i| i * 1111)) {
+            let x = k as f64 * std::f64::consts::FRAC_PI_2;
+            for x in [
+                x,
+                f64::from_bits(x.to_bits() + 1),
+                f64::from_bits(x.to_bits() - 1),
+            ] {
+                assert!(ulps(sin::<f64>(x), x.sin()) <= 1, "sin({x:e})");
+                assert!(ulps(cos::<f64>(x), x.cos()) <= 1, "cos({x:e})");
+            }
+        }
+        // Beyond the reduction's range: the standard library itself.
+        for x in [2e6, -3.5e7, 1e300] {
+            assert_eq!(sin::<f64>(x), x.sin());
+            assert_eq!(cos::<f64>(x), x.cos());
+        }
+        assert!(sin::<f64>(f64::NAN).is_nan() && cos::<f64>(f64::INFINITY).is_nan());
+        assert_eq!(sin::<f64>(0.0), 0.0);
+        assert_eq!(cos::<f64>(0.0), 1.0);
+    }
+}
