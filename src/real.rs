@@ -17,6 +17,7 @@
 //! ([`Scalar`]).
 
 pub mod kernels;
+pub mod lanes;
 
 use std::fmt::Debug;
 use std::ops::{
@@ -84,6 +85,18 @@ pub trait Real:
     /// when this is false; a symbolic type answers true (it emits the guarded work with
     /// [`Real::select`]).
     fn any(m: Self::Mask) -> bool;
+}
+
+/// `[f(0), f(1), …, f(N − 1)]`: `std::array::from_fn` for numbers, as a plain loop that is
+/// always inlined. (The standard one may stay an outlined call inside a
+/// `#[target_feature]` function, and then runs without that function's instruction set.)
+#[inline(always)]
+pub fn array<T: Real, const N: usize>(mut f: impl FnMut(usize) -> T) -> [T; N] {
+    let mut a = [T::zero(); N];
+    for (i, v) in a.iter_mut().enumerate() {
+        *v = f(i);
+    }
+    a
 }
 
 /// One plant's floating-point scalar: `f32` or `f64`, with what the run loop needs

@@ -1,32 +1,71 @@
-//! The CPU backend: the reference closed loop of [`crate::sim`], in f64 or f32, with rayon
-//! spreading plants over threads (each plant is integrated by one thread, so results do not
-//! depend on the number of threads).
+//! The CPU backend: the closed loop of [`crate::sim`] with rayon spreading plants over
+//! threads, either one plant at a time in f64 or f32 (the scalar reference path) or, in f64,
+//! several plants per SIMD vector ([`crate::sim::lanes`], the default). Both give
+//! bit-identical results, and a plant's result depends neither on the number of threads nor
+//! on the lane, pack or chunk it falls in.
 
 use super::{Backend, BackendError, Precision};
 use crate::model::params::RunParams;
+use crate::sim::lanes::{run_worker, LaneConfig};
 use crate::sim::metrics::RunMetrics;
 use crate::sim::run::{simulate, RunOutput};
 use rayon::prelude::*;
+use std::sync::atomic::AtomicUsize;
 
 /// CPU backend over a rayon pool.
 pub struct CpuBackend {
     precision: Precision,
     pool: rayon::ThreadPool,
+    /// `None`: the scalar path.
+    lanes: Option<LaneConfig>,
 }
 
 impl CpuBackend {
-    /// A backend with `threads` worker threads (0: one per core).
+    /// A backend with `threads` worker threads (0: one per core) and the default path: SIMD
+    /// lanes as wide as the processor allows in f64, the scalar path in f32.
     pub fn new(precision: Precision, threads: usize) -> Result<Self, BackendError> {
+        Self::with_lanes(precision, threads, None)
+    }
+
+    /// A backend with `lanes` plants per vector: `Some(1)` is the scalar path, `Some(4)` or
+    /// `Some(8)` the lane path (f64 only), `None` the default of [`CpuBackend::new`].
+    pub fn with_lanes(
+        precision: Precision,
+        threads: usize,
+        lanes: Option<usize>,
+    ) -> Result<Self, BackendError> {
+        let lanes = match (precision, lanes) {
+            (_, Some(1)) | (Precision::F32, None) => None,
+            (Precision::F64, None) => Some(LaneConfig::auto()),
+            (Precision::F64, Some(n)) => Some(
+                LaneConfig::new(n)
+                    .map_err(|e| BackendError::Unsupported(format!("--cpu-lanes {e}")))?,
+            ),
+            (Precision::F32, Some(n)) => {
+                return Err(BackendError::Unsupported(format!(
+                    "--cpu-lanes {n}: the lane path is f64 only (f32 uses --cpu-lanes 1)"
+                )))
+            }
+        };
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .map_err(|e| BackendError::Unsupported(format!("cannot start threads: {e}")))?;
-        Ok(Self { precision, pool })
+        Ok(Self {
+            precision,
+            pool,
+            lanes,
+        })
     }
 
     /// Worker threads.
     pub fn threads(&self) -> usize {
         self.pool.current_num_threads()
+    }
+
+    /// Plants per vector (1: the scalar path).
+    pub fn lanes(&self) -> usize {
+        self.lanes.map_or(1, |c| c.lanes)
     }
 
     fn one(&self, p: &RunParams, trace: Option<usize>) -> RunOutput {
@@ -35,6 +74,30 @@ impl CpuBackend {
             Precision::F32 => simulate::<f32>(p, trace),
         }
     }
+
+    /// The lane path: one worker per thread, each taking plants from a shared counter.
+    fn run_lanes(&self, cfg: LaneConfig, plants: &[RunParams]) -> Vec<RunMetrics> {
+        let next = AtomicUsize::new(0);
+        let workers = self.threads().min(plants.len().div_ceil(cfg.lanes)).max(1);
+        let parts: Vec<Vec<(usize, RunMetrics)>> = self.pool.install(|| {
+            (0..workers)
+                .into_par_iter()
+                .with_max_len(1)
+                .map(|_| {
+                    let mut done = Vec::new();
+                    run_worker(cfg, plants, &next, &mut |k, o| done.push((k, o.metrics)));
+                    done
+                })
+                .collect()
+        });
+        let mut out: Vec<Option<RunMetrics>> = vec![None; plants.len()];
+        for (k, m) in parts.into_iter().flatten() {
+            out[k] = Some(m);
+        }
+        out.into_iter()
+            .map(|m| m.expect("every plant is integrated once"))
+            .collect()
+    }
 }
 
 impl Backend for CpuBackend {
@@ -42,15 +105,31 @@ impl Backend for CpuBackend {
         "cpu"
     }
     fn device(&self) -> String {
-        format!("{} ({} threads)", cpu_model(), self.threads())
+        match self.lanes {
+            None => format!("{} ({} threads)", cpu_model(), self.threads()),
+            Some(c) => format!(
+                "{} ({} threads, {} f64 lanes, {})",
+                cpu_model(),
+                self.threads(),
+                c.lanes,
+                c.isa.name()
+            ),
+        }
     }
     fn precision(&self) -> Precision {
         self.precision
     }
     fn preferred_chunk(&self) -> usize {
-        32 * self.threads()
+        match self.lanes {
+            None => 32 * self.threads(),
+            // Enough plants for every lane of every thread to take several in turn.
+            Some(c) => 8 * c.lanes * self.threads(),
+        }
     }
     fn run_chunk(&self, plants: &[RunParams]) -> Result<Vec<RunMetrics>, BackendError> {
+        if let Some(cfg) = self.lanes {
+            return Ok(self.run_lanes(cfg, plants));
+        }
         Ok(self.pool.install(|| {
             plants
                 .par_iter()
@@ -64,6 +143,7 @@ impl Backend for CpuBackend {
         plant: &RunParams,
         trace_every: usize,
     ) -> Result<RunOutput, BackendError> {
+        // Traced runs (simulate, replay) always take the scalar reference path.
         Ok(self.one(plant, Some(trace_every.max(1))))
     }
 }

@@ -67,6 +67,10 @@ pub struct BackendArgs {
     /// CPU worker threads (default: one per core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// Plants per SIMD vector on the CPU in f64: 1 is the scalar reference path, 4 or 8 the
+    /// lane path (bit-identical results); default: 8 with AVX-512, else 4.
+    #[arg(long, value_name = "N")]
+    pub cpu_lanes: Option<usize>,
 }
 
 /// `edfj-mc simulate`.
@@ -105,9 +109,13 @@ pub struct BenchArgs {
     /// 10⁵ on the GPU backend).
     #[arg(long, value_delimiter = ',')]
     pub plants: Vec<usize>,
-    /// GPU adapter (substring of its name).
+    /// GPU adapter (substring of its name); with `--backend auto` it also admits a CPU
+    /// Vulkan device such as lavapipe, to compare it with the CPU backend in one run.
     #[arg(long)]
     pub adapter: Option<String>,
+    /// Width of the f64 lane rows (1: scalar rows only); default: 8 with AVX-512, else 4.
+    #[arg(long, value_name = "N")]
+    pub cpu_lanes: Option<usize>,
     /// Print a JSON array of rows instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -204,4 +212,8 @@ pub struct ValidateArgs {
     /// Worst plants to print.
     #[arg(long, default_value_t = 5)]
     pub show: usize,
+    /// Plants per SIMD vector of the CPU f64 reference: 1 is the scalar reference path, 4 or 8 the
+    /// lane path (bit-identical results); default: 8 with AVX-512, else 4.
+    #[arg(long, value_name = "N")]
+    pub cpu_lanes: Option<usize>,
 }

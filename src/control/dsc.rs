@@ -76,7 +76,7 @@ pub struct Virtuals<T> {
 /// Inputs of Ξ̂a: x_a = [x1, x3, x4, x5] (x3, x4, x5 are contiguous in the state).
 #[inline(always)]
 pub fn inputs_a<T: Real>(x: &[T; STATE_LEN]) -> [T; NA_IN] {
-    std::array::from_fn(|k| {
+    crate::real::array(|k| {
         if k < N_JOINTS {
             x[OFF_Q + k]
         } else {
@@ -159,11 +159,11 @@ impl<T: Real> ControllerCoeffs<T> {
         let m = self.arm.mass_matrix(tr);
         let c = self.arm.coriolis(tr, &qd);
         let g = self.arm.gravity(tr);
-        let inner: [T; 3] = std::array::from_fn(|i| {
+        let inner: [T; 3] = crate::real::array(|i| {
             -self.k[0] * s1[i] - xi_r[i] + rf.qdd[i] - self.lambda[i] * (qd[i] - rf.qd[i])
         });
         let mi = m.mul(&inner);
-        std::array::from_fn(|i| {
+        crate::real::array(|i| {
             self.inv_km[i]
                 * (self.km[i] * x[OFF_Q + i] + c[i] + g[i] + self.arm.friction[i] * qd[i] + mi[i])
         })
@@ -196,11 +196,11 @@ impl<T: Real> ControllerCoeffs<T> {
             xi_a: [T::zero(); 3],
             xi_e: [T::zero(); 3],
         };
-        let xr: [T; NR_IN] = std::array::from_fn(|k| x[OFF_Q + k]); // [x1, x2, x3]
+        let xr: [T; NR_IN] = crate::real::array(|k| x[OFF_Q + k]); // [x1, x2, x3]
         let xa = inputs_a(x);
-        let xe: [T; NE_IN] = std::array::from_fn(|k| x[OFF_QMDOT + k]); // [x4, x5]
+        let xe: [T; NE_IN] = crate::real::array(|k| x[OFF_QMDOT + k]); // [x4, x5]
 
-        let s1: [T; 3] = std::array::from_fn(|i| {
+        let s1: [T; 3] = crate::real::array(|i| {
             x[OFF_QDOT + i] - rf.qd[i] + self.lambda[i] * (x[OFF_Q + i] - rf.q[i])
         });
         for i in 0..3 {
@@ -273,22 +273,22 @@ impl<T: Real> ControllerCoeffs<T> {
         mu: &[T; MEM_LEN],
         rf: &RefSample<T>,
     ) -> Virtuals<T> {
-        let xr: [T; NR_IN] = std::array::from_fn(|k| x[OFF_Q + k]);
-        let s1: [T; 3] = std::array::from_fn(|i| {
+        let xr: [T; NR_IN] = crate::real::array(|k| x[OFF_Q + k]);
+        let s1: [T; 3] = crate::real::array(|i| {
             x[OFF_QDOT + i] - rf.qd[i] + self.lambda[i] * (x[OFF_Q + i] - rf.q[i])
         });
-        let xi_r: [T; 3] = std::array::from_fn(|i| {
+        let xi_r: [T; 3] = crate::real::array(|i| {
             let ow = OFF_WR + i * NR_W;
             srwnn::output::<T, NR_IN>(&x[ow..ow + NR_W], &mu[MEM_R + i * NR_IN..], &xr)
         });
         let v1 = self.v1(tr, x, rf, &s1, &xi_r);
         x[OFF_V1F..OFF_V1F + 3].copy_from_slice(&v1);
         // With v1f = v1, v̇1f = 0 and v2 = −k2 s2.
-        let v2: [T; 3] = std::array::from_fn(|i| -self.k[1] * (x[OFF_QM + i] - v1[i]));
+        let v2: [T; 3] = crate::real::array(|i| -self.k[1] * (x[OFF_QM + i] - v1[i]));
         x[OFF_V2F..OFF_V2F + 3].copy_from_slice(&v2);
         // With v2f = v2, v̇2f = 0.
         let xa = inputs_a(x);
-        let v3: [T; 3] = std::array::from_fn(|i| {
+        let v3: [T; 3] = crate::real::array(|i| {
             let ow = OFF_WA + i * NA_W;
             let xi_a = srwnn::output::<T, NA_IN>(&x[ow..ow + NA_W], &mu[MEM_A + i * NA_IN..], &xa);
             let s3 = x[OFF_QMDOT + i] - x[OFF_V2F + i];

@@ -143,15 +143,8 @@ impl<T: Real> ArmCoeffs<T> {
     #[inline(always)]
     pub fn coriolis(&self, tr: &ArmTrig<T>, qd: &[T; 3]) -> [T; 3] {
         let (p2, p3) = self.mass_partials(tr);
-        let sym = |e: &[T; 6], v: &[T; 3]| -> [T; 3] {
-            [
-                e[0] * v[0] + e[1] * v[1] + e[2] * v[2],
-                e[1] * v[0] + e[3] * v[1] + e[4] * v[2],
-                e[2] * v[0] + e[4] * v[1] + e[5] * v[2],
-            ]
-        };
-        let a2 = sym(&p2, qd);
-        let a3 = sym(&p3, qd);
+        let a2 = sym_mul(&p2, qd);
+        let a3 = sym_mul(&p3, qd);
         // Ṁq̇ = (∂M/∂q2 q̇2 + ∂M/∂q3 q̇3) q̇
         let mdot_qd = [
             a2[0] * qd[1] + a3[0] * qd[2],
@@ -187,6 +180,19 @@ impl<T: Real> ArmCoeffs<T> {
         let mv = self.mass_matrix(tr).mul(qd);
         T::c(0.5) * (qd[0] * mv[0] + qd[1] * mv[1] + qd[2] * mv[2])
     }
+}
+
+/// The product of the symmetric matrix with upper entries `e` = [11, 12, 13, 22, 23, 33]
+/// and `v`. (A function rather than a closure: a closure is compiled for the instruction set
+/// of the function it is written in, which stays the baseline even when the caller is
+/// inlined into a SIMD-compiled loop, and is then left as a slow out-of-line call.)
+#[inline(always)]
+fn sym_mul<T: Real>(e: &[T; 6], v: &[T; 3]) -> [T; 3] {
+    [
+        e[0] * v[0] + e[1] * v[1] + e[2] * v[2],
+        e[1] * v[0] + e[3] * v[1] + e[4] * v[2],
+        e[2] * v[0] + e[4] * v[1] + e[5] * v[2],
+    ]
 }
 
 /// A symmetric 3×3 matrix by its six upper entries.

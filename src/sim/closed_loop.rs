@@ -144,9 +144,9 @@ impl<T: Real> ClosedLoop<T> {
     /// The memory update after a step: μ ← φ(z) at the new state with the old μ inside.
     #[inline(always)]
     pub fn update_memory(&self, x: &[T; STATE_LEN], mu: &mut [T; MEM_LEN]) {
-        let xr: [T; NR_IN] = std::array::from_fn(|k| x[OFF_Q + k]);
+        let xr: [T; NR_IN] = crate::real::array(|k| x[OFF_Q + k]);
         let xa: [T; NA_IN] = crate::control::dsc::inputs_a(x);
-        let xe: [T; NE_IN] = std::array::from_fn(|k| x[OFF_QMDOT + k]);
+        let xe: [T; NE_IN] = crate::real::array(|k| x[OFF_QMDOT + k]);
         for i in 0..N_JOINTS {
             let ow = OFF_WR + i * NR_W;
             srwnn::update_memory::<T, NR_IN>(

@@ -22,6 +22,8 @@ pub struct BenchRow {
     pub steps: usize,
     /// CPU threads (or 0 for the GPU).
     pub threads: usize,
+    /// Plants per SIMD vector on the CPU: 1 for the scalar path (0 for the GPU).
+    pub lanes: usize,
     /// plants × steps / wall time.
     pub plant_steps_per_s: f64,
     /// Device, in words.
@@ -54,9 +56,22 @@ pub fn measure(
         plants,
         steps: p.simulation.n_steps(),
         threads,
+        lanes: 1,
         plant_steps_per_s: (plants * p.simulation.n_steps()) as f64 / best,
         device: backend.device(),
     })
+}
+
+/// [`measure`] on the CPU backend, with its threads and lanes in the row.
+pub fn measure_cpu(
+    backend: &CpuBackend,
+    p: &RunParams,
+    plants: usize,
+    repeats: usize,
+) -> Result<BenchRow, CliError> {
+    let mut row = measure(backend, p, plants, backend.threads(), repeats)?;
+    row.lanes = backend.lanes();
+    Ok(row)
 }
 
 /// Runs the command.
@@ -81,24 +96,45 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
         let cores = std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(1);
-        for precision in [Precision::F64, Precision::F32] {
-            let single = CpuBackend::new(precision, 1)?;
-            rows.push(measure(&single, &p, 1, 1, 3)?);
-            let all = CpuBackend::new(precision, cores)?;
-            let counts = if a.plants.is_empty() {
-                vec![8 * cores]
+        let counts = |per_thread: usize, threads: usize| {
+            if a.plants.is_empty() || threads == 1 {
+                vec![per_thread * threads]
             } else {
                 a.plants.clone()
-            };
-            for n in counts {
-                rows.push(measure(&all, &p, n, cores, 2)?);
+            }
+        };
+        for precision in [Precision::F64, Precision::F32] {
+            // The scalar reference path, then (f64) the lane path: one core, then all.
+            let mut widths = vec![Some(1)];
+            if precision == Precision::F64 && a.cpu_lanes != Some(1) {
+                widths.push(a.cpu_lanes);
+            }
+            for lanes in widths {
+                for threads in [1, cores] {
+                    let b = super::cpu_with_lanes(precision, threads, lanes)?;
+                    let per_thread = match b.lanes() {
+                        1 if threads == 1 => 1,
+                        1 => 8,
+                        l => 2 * l,
+                    };
+                    for n in counts(per_thread, threads) {
+                        rows.push(measure_cpu(&b, &p, n, if threads == 1 { 3 } else { 2 })?);
+                    }
+                }
             }
         }
     }
     if matches!(a.backend, BackendKind::Gpu | BackendKind::Auto) {
         let gpu = match crate::backend::gpu::GpuBackend::new(a.adapter.as_deref()) {
-            // `auto` measures hardware GPUs only (the CPU rows already measure this machine).
-            Ok(g) if a.backend == BackendKind::Auto && g.context().is_cpu() => None,
+            // `auto` measures hardware GPUs only (the CPU rows already measure this machine),
+            // unless --adapter names the device.
+            Ok(g)
+                if a.backend == BackendKind::Auto
+                    && g.context().is_cpu()
+                    && a.adapter.is_none() =>
+            {
+                None
+            }
             Ok(g) => Some(g),
             Err(_) if a.backend == BackendKind::Auto => None,
             Err(e) => return Err(e.into()),
@@ -130,6 +166,7 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
                     plants: n,
                     steps: r.steps_per_plant,
                     threads: 0,
+                    lanes: 0,
                     plant_steps_per_s: r.plant_steps_per_s,
                     device: r.device,
                 });
@@ -143,13 +180,20 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
         );
     } else {
         println!(
-            "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18}  device",
-            "back", "prec", "plants", "steps", "threads", "plant-steps/s"
+            "{:<4} {:<4} {:>8} {:>7} {:>7} {:>5} {:>18}  device",
+            "back", "prec", "plants", "steps", "threads", "lanes", "plant-steps/s"
         );
         for r in &rows {
             println!(
-                "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18.0}  {}",
-                r.backend, r.precision, r.plants, r.steps, r.threads, r.plant_steps_per_s, r.device
+                "{:<4} {:<4} {:>8} {:>7} {:>7} {:>5} {:>18.0}  {}",
+                r.backend,
+                r.precision,
+                r.plants,
+                r.steps,
+                r.threads,
+                r.lanes,
+                r.plant_steps_per_s,
+                r.device
             );
         }
     }

@@ -22,10 +22,7 @@ pub fn select_backend(a: &BackendArgs) -> Result<Box<dyn Backend>, CliError> {
         .transpose()
         .map_err(|e: String| CliError::BadInput(format!("--precision: {e}")))?;
     match a.backend {
-        BackendKind::Cpu => Ok(Box::new(CpuBackend::new(
-            precision.unwrap_or(Precision::F64),
-            a.threads,
-        )?)),
+        BackendKind::Cpu => cpu_backend(precision.unwrap_or(Precision::F64), a),
         BackendKind::Gpu => {
             if precision == Some(Precision::F64) {
                 return Err(CliError::BadInput(
@@ -43,12 +40,35 @@ pub fn select_backend(a: &BackendArgs) -> Result<Box<dyn Backend>, CliError> {
                     return Ok(b);
                 }
             }
-            Ok(Box::new(CpuBackend::new(
-                precision.unwrap_or(Precision::F64),
-                a.threads,
-            )?))
+            cpu_backend(precision.unwrap_or(Precision::F64), a)
         }
     }
+}
+
+/// The CPU backend with the flags' threads and lanes (a width it cannot run is bad input).
+fn cpu_backend(precision: Precision, a: &BackendArgs) -> Result<Box<dyn Backend>, CliError> {
+    Ok(Box::new(cpu_with_lanes(precision, a.threads, a.cpu_lanes)?))
+}
+
+/// [`CpuBackend::with_lanes`], with an unsupported `--cpu-lanes` reported as bad input.
+pub fn cpu_with_lanes(
+    precision: Precision,
+    threads: usize,
+    lanes: Option<usize>,
+) -> Result<CpuBackend, CliError> {
+    if let Some(n) = lanes {
+        if !matches!(n, 1 | 4 | 8) {
+            return Err(CliError::BadInput(format!(
+                "--cpu-lanes {n}: expected 1 (scalar), 4 or 8"
+            )));
+        }
+        if n > 1 && precision == Precision::F32 {
+            return Err(CliError::BadInput(format!(
+                "--cpu-lanes {n}: the lane path is f64 only (use --cpu-lanes 1 with --precision f32)"
+            )));
+        }
+    }
+    Ok(CpuBackend::with_lanes(precision, threads, lanes)?)
 }
 
 fn unreachable_none() -> CliError {

@@ -83,6 +83,8 @@ pub fn run(a: ReplayArgs) -> Result<(), CliError> {
         precision,
         adapter: a.adapter.clone(),
         threads: 1,
+        // Traced runs take the scalar path whatever the width.
+        cpu_lanes: None,
     })?;
     let every = a
         .trace_every

@@ -74,8 +74,8 @@ pub fn run(a: ValidateArgs) -> Result<(), CliError> {
     let gpu = GpuBackend::new(a.adapter.as_deref())?;
     eprintln!("validating {} plants on {}", plants.len(), gpu.device());
     let g = gpu.run_chunk(&plants)?;
-    let c32 = CpuBackend::new(Precision::F32, 0)?.run_chunk(&plants)?;
-    let c64 = CpuBackend::new(Precision::F64, 0)?.run_chunk(&plants)?;
+    let c32 = CpuBackend::with_lanes(Precision::F32, 0, Some(1))?.run_chunk(&plants)?;
+    let c64 = super::cpu_with_lanes(Precision::F64, 0, a.cpu_lanes)?.run_chunk(&plants)?;
     let names = metric_columns();
     let mut failures = 0;
     let mut rows = Vec::new();

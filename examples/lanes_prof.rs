@@ -1,0 +1,60 @@
+use edfj_mc::scenario::{load_str, PAPER_TOML};
+use edfj_mc::sim::lanes::{simulate_lanes, Isa, LaneConfig};
+#[repr(C)]
+struct Timespec {
+    s: i64,
+    ns: i64,
+}
+extern "C" {
+    fn clock_gettime(clk: i32, tp: *mut Timespec) -> i32;
+}
+fn cpu_ns() -> u64 {
+    let mut t = Timespec { s: 0, ns: 0 };
+    unsafe { clock_gettime(3, &mut t) };
+    (t.s as u64) * 1_000_000_000 + t.ns as u64
+}
+struct Instant(u64);
+impl Instant {
+    fn now() -> Self {
+        Instant(cpu_ns())
+    }
+    fn elapsed(&self) -> std::time::Duration {
+        std::time::Duration::from_nanos(cpu_ns() - self.0)
+    }
+}
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let steps: usize = args.get(1).map(|s| s.parse().unwrap()).unwrap_or(2000);
+    let reps: usize = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(5);
+    let only: Option<String> = args.get(3).cloned();
+    let mut p = load_str(PAPER_TOML, "paper", &[]).unwrap().run;
+    p.simulation.t_end = steps as f64 * p.simulation.dt;
+    p.simulation.t_settle = 0.0;
+    let cfgs: Vec<(String, LaneConfig)> = [
+        (8, Isa::Avx512),
+        (4, Isa::Avx2),
+        (8, Isa::Avx2),
+        (4, Isa::Portable),
+    ]
+    .iter()
+    .filter_map(|&(l, i)| LaneConfig::with_isa(l, i).map(|c| (format!("{l}x{}", i.name()), c)))
+    .filter(|(n, _)| only.as_ref().is_none_or(|o| n.contains(o.as_str())))
+    .collect();
+    let mut best = vec![0.0f64; cfgs.len() + 1];
+    for _ in 0..reps {
+        let t = Instant::now();
+        edfj_mc::sim::run::simulate::<f64>(&p, None);
+        best[0] = best[0].max(steps as f64 / t.elapsed().as_secs_f64());
+        for (i, (_, c)) in cfgs.iter().enumerate() {
+            let plants = vec![p.clone(); c.lanes];
+            let t = Instant::now();
+            simulate_lanes(&plants, *c);
+            best[i + 1] = best[i + 1].max((c.lanes * steps) as f64 / t.elapsed().as_secs_f64());
+        }
+    }
+    print!("scalar {:.0}", best[0]);
+    for (i, (n, _)) in cfgs.iter().enumerate() {
+        print!("  {n} {:.0} ({:.2}x)", best[i + 1], best[i + 1] / best[0]);
+    }
+    println!();
+}

@@ -1,0 +1,161 @@
+//! Vectors of f64 with one plant per lane, implementing [`Real`](super::Real) so that the closed loop
+//! runs on them unchanged:
+//!
+//! - [`avx512::F64x8`]: eight lanes in one AVX-512 register (`__m512d`, masks in `__mmask8`);
+//! - [`avx2::F64x4`]: four lanes in one AVX2 register (`__m256d`, masks as lane bit masks);
+//! - [`portable::F64x4`], [`portable::F64x8`]: plain arrays with element-wise loops, for
+//!   processors without AVX2 (and other architectures).
+//!
+//! The x86 types wrap `core::arch` intrinsics, so that each operation is one vector
+//! instruction in LLVM's IR. Plain arrays vectorise well in small functions but not in the
+//! closed loop: there LLVM's loop vectorizer also sees the per-lane scalar code inside the
+//! model's loops over network inputs and state entries, vectorises *those* loops instead
+//! (gathers and 8×8 transposes), and the result was barely faster than the scalar path
+//! (docs/performance.md). Crates such as `wide` or `simba` choose their implementation by
+//! compile-time `cfg(target_feature)`, which a run-time dispatched function does not change,
+//! so in a portable build they use SSE2 even inside an AVX-512 function.
+//!
+//! Every operation is the IEEE element-wise one (+, −, ×, ÷, √, |x|, −x, ordered
+//! comparisons, blends) and exp/sin/cos are the shared [`super::kernels`], so lane j of a
+//! result is bit-identical to the `f64` computation on lane j of the arguments.
+//!
+//! Safety: the intrinsics of [`avx512`] and [`avx2`] need their instruction sets at run time.
+//! Values of those types are only operated on inside the lane loop of `crate::sim::lanes`,
+//! which creates them only after [`Isa::available`] has confirmed the instruction set;
+//! constructing a value ([`Real::c`](super::Real::c), [`Lanes::set_lane`]) uses no intrinsic.
+
+use super::kernels::KernelReal;
+
+#[macro_use]
+mod elementwise;
+
+/// Lanes as plain `[f64; N]` arrays: any processor (see [`super::lanes`] for their limits).
+pub mod portable {
+    lane_type!(
+        F64x4,
+        M4,
+        4,
+        [f64; 4],
+        super::Isa::Portable,
+        "Four f64 lanes in an array."
+    );
+    lane_type!(
+        F64x8,
+        M8,
+        8,
+        [f64; 8],
+        super::Isa::Portable,
+        "Eight f64 lanes in an array."
+    );
+}
+
+/// Four lanes kept in an AVX register type, computed with AVX2.
+#[cfg(target_arch = "x86_64")]
+pub mod avx2 {
+    lane_type!(
+        F64x4,
+        M4,
+        4,
+        core::arch::x86_64::__m256d,
+        super::Isa::Avx2,
+        "Four f64 lanes in one `ymm` register."
+    );
+    lane_type!(
+        F64x8,
+        M8,
+        8,
+        [core::arch::x86_64::__m256d; 2],
+        super::Isa::Avx2,
+        "Eight f64 lanes in two `ymm` registers."
+    );
+}
+
+/// Eight lanes kept in an AVX-512 register type, computed with AVX-512.
+#[cfg(target_arch = "x86_64")]
+pub mod avx512 {
+    lane_type!(
+        F64x8,
+        M8,
+        8,
+        core::arch::x86_64::__m512d,
+        super::Isa::Avx512,
+        "Eight f64 lanes in one `zmm` register."
+    );
+}
+
+/// Instruction set a lane type is computed with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    /// The baseline instruction set of the build (SSE2 on x86-64).
+    Portable,
+    /// AVX2 and FMA (FMA is never used for a·b + c: Rust does not contract).
+    Avx2,
+    /// AVX-512 F/DQ/VL/BW.
+    Avx512,
+}
+
+impl Isa {
+    /// Whether this processor runs code compiled for `self`.
+    pub fn available(self) -> bool {
+        match self {
+            Isa::Portable => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => {
+                std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+            }
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => {
+                Isa::Avx2.available()
+                    && std::is_x86_feature_detected!("avx512f")
+                    && std::is_x86_feature_detected!("avx512dq")
+                    && std::is_x86_feature_detected!("avx512vl")
+                    && std::is_x86_feature_detected!("avx512bw")
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
+    /// Name used in device strings.
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Portable => "portable",
+            Isa::Avx2 => "AVX2",
+            Isa::Avx512 => "AVX-512",
+        }
+    }
+}
+
+/// A vector of f64 lanes as the lane run loop sees it (beyond [`Real`]).
+pub trait Lanes: KernelReal {
+    /// Number of lanes.
+    const N: usize;
+    /// The instruction set its operations need.
+    const ISA: Isa;
+    /// Lane j.
+    fn lane(&self, j: usize) -> f64;
+    /// Sets lane j.
+    fn set_lane(&mut self, j: usize, v: f64);
+    /// Lane j of a mask.
+    fn mask_lane(m: Self::Mask, j: usize) -> bool;
+    /// Where any value of `plant` (the 24 plant and filter states, bounded by `bound`) or of
+    /// `rest` (only required to be finite) is not a sane trajectory: lane by lane
+    /// `!v.is_finite() || |v| > bound` over `plant`, `!v.is_finite()` over `rest`.
+    fn insane(plant: &[Self], rest: &[&[Self]], bound: f64) -> Self::Mask;
+}
+
+/// The scalar kernel of `f` on each lane where `m` holds, else the lane itself (the slow
+/// path of [`KernelReal::map_where`], shared by the lane types).
+#[inline(never)]
+#[cold]
+fn map_lanes<const N: usize>(mut v: [f64; N], m: [bool; N], f: fn(f64) -> f64) -> [f64; N] {
+    for i in 0..N {
+        if m[i] {
+            v[i] = f(v[i]);
+        }
+    }
+    v
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,300 @@
+//! The lane types, defined once by [`lane_type!`]: element-wise loops over the lanes, stored
+//! either as a plain array or as an x86 vector register type (see [`super`] for why the
+//! storage matters), with masks of one `bool` per lane.
+
+/// How a lane type keeps its `N` values: as `[f64; N]` or as a vector register type of the
+/// same size (a reinterpretation, no intrinsic).
+pub trait Store<const N: usize>: Copy {
+    /// The values.
+    fn to_array(self) -> [f64; N];
+    /// From values.
+    fn from_array(a: [f64; N]) -> Self;
+}
+
+impl<const N: usize> Store<N> for [f64; N] {
+    #[inline(always)]
+    fn to_array(self) -> [f64; N] {
+        self
+    }
+    #[inline(always)]
+    fn from_array(a: [f64; N]) -> Self {
+        a
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+macro_rules! register_store {
+    ($reg:ty, $n:literal) => {
+        impl Store<$n> for $reg {
+            #[inline(always)]
+            fn to_array(self) -> [f64; $n] {
+                // SAFETY: same size, and every bit pattern is valid for both types. No
+                // intrinsic is involved, so no instruction set is needed.
+                unsafe { std::mem::transmute::<$reg, [f64; $n]>(self) }
+            }
+            #[inline(always)]
+            fn from_array(a: [f64; $n]) -> Self {
+                // SAFETY: as above.
+                unsafe { std::mem::transmute::<[f64; $n], $reg>(a) }
+            }
+        }
+    };
+}
+
+#[cfg(target_arch = "x86_64")]
+register_store!(core::arch::x86_64::__m256d, 4);
+#[cfg(target_arch = "x86_64")]
+register_store!(core::arch::x86_64::__m512d, 8);
+#[cfg(target_arch = "x86_64")]
+register_store!([core::arch::x86_64::__m256d; 2], 8);
+
+/// Defines a lane type `$name` of `$n` f64 lanes kept in `$store`, its mask `$mask`, and its
+/// [`Real`](crate::real::Real), [`KernelReal`](crate::real::kernels::KernelReal) and
+/// [`Lanes`](super::Lanes) implementations, all element-wise.
+macro_rules! lane_type {
+    ($name:ident, $mask:ident, $n:literal, $store:ty, $isa:expr, $doc:literal) => {
+        #[doc = $doc]
+        #[derive(Clone, Copy)]
+        #[repr(transparent)]
+        pub struct $name($store);
+
+        /// One flag per lane.
+        #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+        pub struct $mask(pub [bool; $n]);
+
+        impl $name {
+            /// The lanes as an array.
+            #[inline(always)]
+            pub fn to_array(self) -> [f64; $n] {
+                $crate::real::lanes::elementwise::Store::to_array(self.0)
+            }
+            /// A vector from its lanes.
+            #[inline(always)]
+            pub fn from_array(a: [f64; $n]) -> Self {
+                Self($crate::real::lanes::elementwise::Store::from_array(a))
+            }
+            #[inline(always)]
+            fn map(self, f: impl Fn(f64) -> f64) -> Self {
+                let a = self.to_array();
+                let mut o = [0.0; $n];
+                for i in 0..$n {
+                    o[i] = f(a[i]);
+                }
+                Self::from_array(o)
+            }
+            #[inline(always)]
+            fn zip(self, b: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+                let (a, b) = (self.to_array(), b.to_array());
+                let mut o = [0.0; $n];
+                for i in 0..$n {
+                    o[i] = f(a[i], b[i]);
+                }
+                Self::from_array(o)
+            }
+            #[inline(always)]
+            fn cmp(self, b: Self, f: impl Fn(f64, f64) -> bool) -> $mask {
+                let (a, b) = (self.to_array(), b.to_array());
+                let mut o = [false; $n];
+                for i in 0..$n {
+                    o[i] = f(a[i], b[i]);
+                }
+                $mask(o)
+            }
+        }
+
+        impl std::fmt::Debug for $name {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                self.to_array().fmt(f)
+            }
+        }
+
+        impl $mask {
+            #[inline(always)]
+            fn zip(self, b: Self, f: impl Fn(bool, bool) -> bool) -> Self {
+                let mut o = [false; $n];
+                for i in 0..$n {
+                    o[i] = f(self.0[i], b.0[i]);
+                }
+                Self(o)
+            }
+        }
+
+        impl std::ops::BitAnd for $mask {
+            type Output = Self;
+            #[inline(always)]
+            fn bitand(self, b: Self) -> Self {
+                self.zip(b, |x, y| x & y)
+            }
+        }
+        impl std::ops::BitOr for $mask {
+            type Output = Self;
+            #[inline(always)]
+            fn bitor(self, b: Self) -> Self {
+                self.zip(b, |x, y| x | y)
+            }
+        }
+        impl std::ops::Not for $mask {
+            type Output = Self;
+            #[inline(always)]
+            fn not(self) -> Self {
+                let mut o = self.0;
+                for v in o.iter_mut() {
+                    *v = !*v;
+                }
+                Self(o)
+            }
+        }
+
+        lane_binop!($name, Add, add, AddAssign, add_assign, +);
+        lane_binop!($name, Sub, sub, SubAssign, sub_assign, -);
+        lane_binop!($name, Mul, mul, MulAssign, mul_assign, *);
+        lane_binop!($name, Div, div, DivAssign, div_assign, /);
+
+        impl std::ops::Neg for $name {
+            type Output = Self;
+            #[inline(always)]
+            fn neg(self) -> Self {
+                self.map(|a| -a)
+            }
+        }
+
+        impl $crate::real::Real for $name {
+            type Mask = $mask;
+            #[inline(always)]
+            fn c(x: f64) -> Self {
+                Self::from_array([x; $n])
+            }
+            #[inline(always)]
+            fn invalid() -> Self {
+                Self::c(f64::NAN)
+            }
+            #[inline(always)]
+            fn exp(self) -> Self {
+                $crate::real::kernels::exp(self)
+            }
+            #[inline(always)]
+            fn sin(self) -> Self {
+                $crate::real::kernels::sin(self)
+            }
+            #[inline(always)]
+            fn cos(self) -> Self {
+                $crate::real::kernels::cos(self)
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                self.map(f64::sqrt)
+            }
+            #[inline(always)]
+            fn abs(self) -> Self {
+                self.map(f64::abs)
+            }
+            #[inline(always)]
+            fn gt(self, other: Self) -> $mask {
+                self.cmp(other, |a, b| a > b)
+            }
+            #[inline(always)]
+            fn lt(self, other: Self) -> $mask {
+                self.cmp(other, |a, b| a < b)
+            }
+            #[inline(always)]
+            fn select(m: $mask, a: Self, b: Self) -> Self {
+                let (a, b) = (a.to_array(), b.to_array());
+                let mut o = [0.0; $n];
+                for i in 0..$n {
+                    o[i] = if m.0[i] { a[i] } else { b[i] };
+                }
+                Self::from_array(o)
+            }
+            #[inline(always)]
+            fn any(m: $mask) -> bool {
+                m.0.iter().fold(false, |a, &b| a | b)
+            }
+        }
+
+        impl $crate::real::kernels::KernelReal for $name {
+            #[inline(always)]
+            fn pow2i(k: Self) -> Self {
+                k.map($crate::real::kernels::pow2i_bits)
+            }
+            #[inline(always)]
+            fn int_bit(n: Self, b: u32) -> $mask {
+                let a = n.to_array();
+                let mut o = [false; $n];
+                for i in 0..$n {
+                    o[i] = $crate::real::kernels::int_bit_bits(a[i], b);
+                }
+                $mask(o)
+            }
+            #[inline(always)]
+            fn map_where(self, m: $mask, f: fn(f64) -> f64) -> Self {
+                Self::from_array($crate::real::lanes::map_lanes(self.to_array(), m.0, f))
+            }
+        }
+
+        impl $crate::real::lanes::Lanes for $name {
+            const N: usize = $n;
+            const ISA: $crate::real::lanes::Isa = $isa;
+            #[inline(always)]
+            fn lane(&self, j: usize) -> f64 {
+                self.to_array()[j]
+            }
+            #[inline(always)]
+            fn set_lane(&mut self, j: usize, v: f64) {
+                let mut a = self.to_array();
+                a[j] = v;
+                *self = Self::from_array(a);
+            }
+            #[inline(always)]
+            fn mask_lane(m: $mask, j: usize) -> bool {
+                m.0[j]
+            }
+            #[inline(always)]
+            fn insane(plant: &[Self], rest: &[&[Self]], bound: f64) -> $mask {
+                // 0·v is 0 for finite v and NaN otherwise, so the sum is NaN exactly where
+                // some v is not finite (four partial sums keep the additions independent;
+                // any order gives 0 or NaN). max |v| over the plant states catches the
+                // bound (a NaN there is caught by the sum).
+                use $crate::real::Real;
+                let zero = Self::c(0.0);
+                let mut fin = [zero; 4];
+                let mut big = [0.0; $n];
+                for v in plant {
+                    fin[0] += zero * *v;
+                    let a = v.abs().to_array();
+                    for i in 0..$n {
+                        big[i] = if a[i] > big[i] { a[i] } else { big[i] };
+                    }
+                }
+                for part in rest {
+                    for (k, v) in part.iter().enumerate() {
+                        fin[k % 4] += zero * *v;
+                    }
+                }
+                let fin = ((fin[0] + fin[1]) + (fin[2] + fin[3])).to_array();
+                let mut o = [false; $n];
+                for i in 0..$n {
+                    o[i] = fin[i] != 0.0 || big[i] > bound;
+                }
+                $mask(o)
+            }
+        }
+    };
+}
+
+macro_rules! lane_binop {
+    ($name:ident, $tr:ident, $f:ident, $tra:ident, $fa:ident, $op:tt) => {
+        impl std::ops::$tr for $name {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, b: Self) -> Self {
+                self.zip(b, |x, y| x $op y)
+            }
+        }
+        impl std::ops::$tra for $name {
+            #[inline(always)]
+            fn $fa(&mut self, b: Self) {
+                *self = self.zip(b, |x, y| x $op y);
+            }
+        }
+    };
+}

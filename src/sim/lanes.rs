@@ -1,0 +1,448 @@
+//! The lane run loop: several plants integrated in lock step, one per SIMD lane of a
+//! [`Lanes`] vector, with the very closed loop of [`super::closed_loop`] instantiated for
+//! that vector.
+//!
+//! It mirrors [`super::run::simulate_loop`] lane by lane: each lane has its own step `dt` (s),
+//! number of steps, settling sample and metrics accumulator, samples at t = n·dt after each
+//! step, and the same divergence test after each memory update. Since every vector
+//! operation is the element-wise IEEE operation and exp/sin/cos are the kernels the scalar
+//! `f64` path uses ([`crate::real::kernels`]), each plant's metrics, `t_diverged`, step count
+//! and final state are bit-identical to the scalar path's, whichever lane, pack, thread or
+//! chunk it runs in.
+//!
+//! Lanes are refilled: a worker takes plant indices from a shared counter, and a lane whose
+//! plant has finished (or diverged) takes the next one, so plants of different lengths and
+//! early divergences do not leave lanes idle. A lane without a plant is parked on a benign
+//! state (the initial state of the last plant it held) so that its values never take the
+//! slow paths of the kernels.
+
+use super::closed_loop::ClosedLoop;
+use super::metrics::{MetricsAcc, DIVERGENCE_BOUND};
+use super::rk4::Rk4InPlace;
+use super::run::RunOutput;
+use crate::layout::*;
+use crate::model::params::RunParams;
+use crate::model::signals::DisturbanceWindow;
+pub use crate::real::lanes::Isa;
+use crate::real::lanes::{portable, Lanes};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// How many plants share a vector, and the instructions that compute it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LaneConfig {
+    /// Plants per vector: 4 or 8.
+    pub lanes: usize,
+    /// Instruction set.
+    pub isa: Isa,
+}
+
+impl LaneConfig {
+    /// The best width for this processor: 8 lanes with AVX-512, else 4 (AVX2, or the
+    /// portable code).
+    pub fn auto() -> Self {
+        if Isa::Avx512.available() {
+            Self::new(8).expect("8 lanes are supported")
+        } else {
+            Self::new(4).expect("4 lanes are supported")
+        }
+    }
+
+    /// `lanes` (4 or 8) plants per vector with the best instruction set for that width: 8
+    /// with AVX-512, 4 with AVX2, otherwise the portable code.
+    pub fn new(lanes: usize) -> Result<Self, String> {
+        let isa = match lanes {
+            8 if Isa::Avx512.available() => Isa::Avx512,
+            4 if Isa::Avx2.available() => Isa::Avx2,
+            4 | 8 => Isa::Portable,
+            _ => return Err(format!("{lanes} lanes: expected 1 (scalar), 4 or 8")),
+        };
+        Ok(Self { lanes, isa })
+    }
+
+    /// `lanes` plants per vector computed with `isa`, if this processor has it and there is
+    /// such a vector type (8 lanes: AVX-512 or portable; 4 lanes: AVX2 or portable).
+    pub fn with_isa(lanes: usize, isa: Isa) -> Option<Self> {
+        let exists = matches!(
+            (lanes, isa),
+            (8, Isa::Avx512) | (4 | 8, Isa::Avx2) | (4 | 8, Isa::Portable)
+        );
+        (exists && isa.available()).then_some(Self { lanes, isa })
+    }
+}
+
+/// The vectors of one pack of plants.
+struct Pack<L> {
+    cl: ClosedLoop<L>,
+    /// dt per lane (s).
+    h: L,
+    /// Step index n per lane (integer-valued).
+    n: L,
+    x: [L; STATE_LEN],
+    mu: [L; MEM_LEN],
+    k1: [L; STATE_LEN],
+    scratch: Rk4InPlace<L, STATE_LEN>,
+}
+
+/// What one sample needs: e = q − q_d, u and i, per joint.
+struct Sampled<L> {
+    e: [L; 3],
+    u: [L; 3],
+    i: [L; 3],
+}
+
+/// The right-hand side at t = n·dt (the sample, and the first RK4 stage of the next step).
+#[inline(always)]
+fn top<L: Lanes>(pk: &mut Pack<L>) -> Sampled<L> {
+    let t = pk.n * pk.h;
+    let out = pk.cl.rhs(t, &pk.x, &pk.mu, &mut pk.k1);
+    Sampled {
+        e: std::array::from_fn(|i| pk.x[OFF_Q + i] - out.reference.q[i]),
+        u: out.ctrl.u,
+        i: std::array::from_fn(|j| pk.x[OFF_I + j]),
+    }
+}
+
+/// One RK4 step from t = n·dt, the memory update, n ← n + 1, and the divergence test. A
+/// macro rather than a function so that the RK4 stages' closure is defined inside each
+/// `#[target_feature]` function and compiled for its instruction set (a closure inherits
+/// the target features of the function it is written in, not of the one it is inlined into).
+macro_rules! advance {
+    ($pk:expr) => {{
+        let pk = $pk;
+        let t = pk.n * pk.h;
+        let (cl, mu) = (&pk.cl, &pk.mu);
+        let mut f = |ts: L, xs: &[L; STATE_LEN], dxs: &mut [L; STATE_LEN]| {
+            cl.rhs(ts, xs, mu, dxs);
+        };
+        pk.scratch.step(&mut f, t, pk.h, &mut pk.x, &mut pk.k1);
+        pk.cl.update_memory(&pk.x, &mut pk.mu);
+        pk.n += L::one();
+        L::insane(
+            &pk.x[..OFF_WR],
+            &[&pk.x[OFF_WR..], &pk.mu[..]],
+            DIVERGENCE_BOUND,
+        )
+    }};
+}
+
+/// [`advance!`] for the baseline instruction set.
+fn advance<L: Lanes>(pk: &mut Pack<L>) -> L::Mask {
+    advance!(pk)
+}
+
+macro_rules! isa_variant {
+    ($top:ident, $advance:ident, $features:literal) => {
+        /// [`top`] compiled for the named instruction set.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $features)]
+        unsafe fn $top<L: Lanes>(pk: &mut Pack<L>) -> Sampled<L> {
+            top(pk)
+        }
+        /// [`advance!`] compiled for the named instruction set.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $features)]
+        unsafe fn $advance<L: Lanes>(pk: &mut Pack<L>) -> L::Mask {
+            advance!(pk)
+        }
+    };
+}
+
+isa_variant!(top_avx2, advance_avx2, "avx2,fma");
+isa_variant!(
+    top_avx512,
+    advance_avx512,
+    "avx2,fma,avx512f,avx512dq,avx512vl,avx512bw"
+);
+
+/// The loop's two halves compiled for the instruction set of a lane type.
+trait Dispatch: Lanes {
+    fn top(pk: &mut Pack<Self>) -> Sampled<Self>;
+    fn advance(pk: &mut Pack<Self>) -> Self::Mask;
+}
+
+macro_rules! portable_dispatch {
+    ($t:ty) => {
+        impl Dispatch for $t {
+            fn top(pk: &mut Pack<Self>) -> Sampled<Self> {
+                top(pk)
+            }
+            fn advance(pk: &mut Pack<Self>) -> Self::Mask {
+                advance(pk)
+            }
+        }
+    };
+}
+
+portable_dispatch!(portable::F64x4);
+portable_dispatch!(portable::F64x8);
+
+// SAFETY (both impls): values of these types exist only in a `Worker` built by `run_worker`
+// for a `LaneConfig`, which holds an instruction set only if the processor has it.
+#[cfg(target_arch = "x86_64")]
+impl Dispatch for crate::real::lanes::avx2::F64x4 {
+    fn top(pk: &mut Pack<Self>) -> Sampled<Self> {
+        unsafe { top_avx2(pk) }
+    }
+    fn advance(pk: &mut Pack<Self>) -> Self::Mask {
+        unsafe { advance_avx2(pk) }
+    }
+}
+
+macro_rules! isa_dispatch {
+    ($t:ty, $top:ident, $advance:ident) => {
+        #[cfg(target_arch = "x86_64")]
+        impl Dispatch for $t {
+            fn top(pk: &mut Pack<Self>) -> Sampled<Self> {
+                unsafe { $top(pk) }
+            }
+            fn advance(pk: &mut Pack<Self>) -> Self::Mask {
+                unsafe { $advance(pk) }
+            }
+        }
+    };
+}
+isa_dispatch!(
+    crate::real::lanes::avx512::F64x8,
+    top_avx512,
+    advance_avx512
+);
+isa_dispatch!(crate::real::lanes::avx2::F64x8, top_avx2, advance_avx2);
+
+/// The bookkeeping of one lane (all in f64, exactly as the scalar loop keeps it).
+struct Slot {
+    /// The plant being integrated, if any.
+    plant: Option<usize>,
+    /// The plant whose coefficients the lane holds.
+    last: Option<usize>,
+    n: usize,
+    n_steps: usize,
+    dt: f64,
+    acc: MetricsAcc,
+}
+
+/// The scalar closed loop of `p`, with closed windows up to `n_dist`.
+fn scalar_loop(p: &RunParams, n_dist: usize) -> ClosedLoop<f64> {
+    let mut cl = ClosedLoop::<f64>::new(p);
+    cl.disturbances.resize(n_dist, DisturbanceWindow::closed());
+    cl
+}
+
+impl<L: Lanes> Pack<L> {
+    fn new(n_dist: usize) -> Box<Self> {
+        Box::new(Self {
+            cl: ClosedLoop::zeroed(n_dist),
+            h: L::zero(),
+            n: L::zero(),
+            x: [L::zero(); STATE_LEN],
+            mu: [L::zero(); MEM_LEN],
+            k1: [L::zero(); STATE_LEN],
+            scratch: Rk4InPlace::default(),
+        })
+    }
+
+    /// Puts `cl`'s coefficients and initial state, dt and n = 0 into lane j.
+    fn load(&mut self, j: usize, cl: &ClosedLoop<f64>, dt: f64) {
+        let c = cl.coeffs();
+        let mut it = c.iter();
+        self.cl.visit(&mut |_, v| {
+            for x in v.iter_mut() {
+                x.set_lane(j, *it.next().expect("same coefficient count"));
+            }
+        });
+        self.restart(j, cl, dt);
+    }
+
+    /// Puts `cl`'s initial state, dt and n = 0 into lane j (its coefficients stay).
+    fn restart(&mut self, j: usize, cl: &ClosedLoop<f64>, dt: f64) {
+        let (x0, mu0) = cl.initial_state();
+        for (v, x) in self.x.iter_mut().zip(x0) {
+            v.set_lane(j, x);
+        }
+        for (v, m) in self.mu.iter_mut().zip(mu0) {
+            v.set_lane(j, m);
+        }
+        self.h.set_lane(j, dt);
+        self.n.set_lane(j, 0.0);
+    }
+
+    /// Copies everything of lane `from` into lane `to`.
+    fn copy_lane(&mut self, from: usize, to: usize) {
+        self.cl.visit(&mut |_, v| {
+            for x in v.iter_mut() {
+                x.set_lane(to, x.lane(from));
+            }
+        });
+        for v in self.x.iter_mut().chain(self.mu.iter_mut()) {
+            v.set_lane(to, v.lane(from));
+        }
+        self.h.set_lane(to, self.h.lane(from));
+        self.n.set_lane(to, self.n.lane(from));
+    }
+
+    /// The run output of the plant in lane j, which has made `steps` steps.
+    fn output(&self, j: usize, acc: &MetricsAcc, steps: usize, t_div: Option<f64>) -> RunOutput {
+        let g_hat_end = std::array::from_fn(|i| self.x[OFF_GHAT + i].lane(j));
+        RunOutput {
+            metrics: acc.finish(g_hat_end, steps, t_div),
+            trace: Vec::new(),
+            final_state: self.x.iter().map(|v| v.lane(j)).collect(),
+        }
+    }
+}
+
+/// A worker's lanes and the plants they draw from.
+struct Worker<'a, L> {
+    plants: &'a [RunParams],
+    next: &'a AtomicUsize,
+    n_dist: usize,
+    /// The shared counter has passed the last plant.
+    exhausted: bool,
+    pk: Box<Pack<L>>,
+    slots: Vec<Slot>,
+}
+
+impl<L: Dispatch> Worker<'_, L> {
+    /// Gives every lane without a plant the next one, while there are any.
+    fn refill(&mut self) {
+        for j in 0..L::N {
+            if self.slots[j].plant.is_some() || self.exhausted {
+                continue;
+            }
+            let k = self.next.fetch_add(1, Ordering::Relaxed);
+            let Some(p) = self.plants.get(k) else {
+                self.exhausted = true;
+                continue;
+            };
+            self.pk
+                .load(j, &scalar_loop(p, self.n_dist), p.simulation.dt);
+            self.slots[j] = Slot {
+                plant: Some(k),
+                last: Some(k),
+                n: 0,
+                n_steps: p.simulation.n_steps(),
+                dt: p.simulation.dt,
+                acc: MetricsAcc::new(p.simulation.n_settle()),
+            };
+        }
+    }
+
+    /// Puts lane j, which has no plant, on a benign state.
+    fn park(&mut self, j: usize) {
+        if let Some(k) = self.slots[j].last {
+            let p = &self.plants[k];
+            self.pk
+                .restart(j, &scalar_loop(p, self.n_dist), p.simulation.dt);
+        } else if let Some(from) = self.slots.iter().position(|s| s.last.is_some()) {
+            self.pk.copy_lane(from, j);
+            self.slots[j].last = self.slots[from].last;
+        }
+    }
+
+    /// One step of every lane; finished plants go to `done`.
+    fn step(&mut self, done: &mut dyn FnMut(usize, RunOutput)) {
+        let s = L::top(&mut self.pk);
+        for j in 0..L::N {
+            let Some(k) = self.slots[j].plant else {
+                continue;
+            };
+            let slot = &mut self.slots[j];
+            let lane = |v: &[L; 3]| std::array::from_fn(|i| v[i].lane(j));
+            slot.acc.sample(slot.n, lane(&s.e), lane(&s.u), lane(&s.i));
+            if slot.n == slot.n_steps {
+                done(k, self.pk.output(j, &slot.acc, slot.n, None));
+                slot.plant = None;
+            }
+        }
+        let bad = L::advance(&mut self.pk);
+        for j in 0..L::N {
+            let diverged = L::mask_lane(bad, j);
+            let slot = &mut self.slots[j];
+            match slot.plant {
+                Some(k) => {
+                    slot.n += 1;
+                    if diverged {
+                        let t = slot.n as f64 * slot.dt;
+                        done(k, self.pk.output(j, &slot.acc, slot.n, Some(t)));
+                        slot.plant = None;
+                        self.park(j);
+                    }
+                }
+                None if diverged => self.park(j),
+                None => {}
+            }
+        }
+    }
+}
+
+/// Integrates plants `plants[k]` for k taken from `next` (shared between workers) until
+/// none is left, `L::N` at a time; `done(k, output)` receives each result (with an empty
+/// trace). Results do not depend on which worker or lane integrates a plant.
+fn run_worker_on<L: Dispatch>(
+    plants: &[RunParams],
+    next: &AtomicUsize,
+    done: &mut dyn FnMut(usize, RunOutput),
+) {
+    let n_dist = plants
+        .iter()
+        .map(|p| p.disturbances.len())
+        .max()
+        .unwrap_or(0);
+    let mut w = Worker::<L> {
+        plants,
+        next,
+        n_dist,
+        exhausted: false,
+        pk: Pack::new(n_dist),
+        slots: (0..L::N)
+            .map(|_| Slot {
+                plant: None,
+                last: None,
+                n: 0,
+                n_steps: 0,
+                dt: 0.0,
+                acc: MetricsAcc::new(0),
+            })
+            .collect(),
+    };
+    loop {
+        w.refill();
+        if w.slots.iter().all(|s| s.plant.is_none()) {
+            return;
+        }
+        for j in 0..L::N {
+            if w.slots[j].last.is_none() {
+                w.park(j);
+            }
+        }
+        w.step(done);
+    }
+}
+
+/// [`run_worker_on`] with the vector type of `cfg`.
+pub fn run_worker(
+    cfg: LaneConfig,
+    plants: &[RunParams],
+    next: &AtomicUsize,
+    done: &mut dyn FnMut(usize, RunOutput),
+) {
+    match (cfg.lanes, cfg.isa) {
+        #[cfg(target_arch = "x86_64")]
+        (8, Isa::Avx512) => run_worker_on::<crate::real::lanes::avx512::F64x8>(plants, next, done),
+        #[cfg(target_arch = "x86_64")]
+        (4, Isa::Avx2) => run_worker_on::<crate::real::lanes::avx2::F64x4>(plants, next, done),
+        #[cfg(target_arch = "x86_64")]
+        (8, Isa::Avx2) => run_worker_on::<crate::real::lanes::avx2::F64x8>(plants, next, done),
+        (8, _) => run_worker_on::<portable::F64x8>(plants, next, done),
+        _ => run_worker_on::<portable::F64x4>(plants, next, done),
+    }
+}
+
+/// Integrates `plants` on this thread, `cfg.lanes` at a time; outputs in input order.
+pub fn simulate_lanes(plants: &[RunParams], cfg: LaneConfig) -> Vec<RunOutput> {
+    let next = AtomicUsize::new(0);
+    let mut out: Vec<Option<RunOutput>> = vec![None; plants.len()];
+    run_worker(cfg, plants, &next, &mut |k, o| out[k] = Some(o));
+    out.into_iter()
+        .map(|o| o.expect("every plant is integrated"))
+        .collect()
+}
