@@ -1,11 +1,10 @@
 //! The GPU backend through the command line: `validate` on a randomised campaign with
 //! diverging plants, and what a user sees without any Vulkan adapter.
 
-use std::process::Command;
+mod common;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_edfj-mc"))
-}
+use common::{bin, gpu_required, skip_without_gpu};
+use std::process::Command;
 
 /// Hides every Vulkan driver from the loader.
 fn without_vulkan(c: &mut Command) -> &mut Command {
@@ -16,8 +15,8 @@ fn without_vulkan(c: &mut Command) -> &mut Command {
 fn have_adapter() -> bool {
     match edfj_mc::backend::gpu::GpuBackend::new(None) {
         Ok(_) => true,
-        Err(e) if std::env::var_os("EDFJ_REQUIRE_GPU").is_none() => {
-            eprintln!("SKIPPED: no GPU adapter ({e}); set EDFJ_REQUIRE_GPU=1 to fail instead");
+        Err(e) if !gpu_required() => {
+            skip_without_gpu(&e);
             false
         }
         Err(e) => panic!("EDFJ_REQUIRE_GPU is set but the GPU backend cannot start: {e}"),
@@ -47,6 +46,50 @@ fn validate_agrees_on_a_randomised_campaign_with_diverging_plants() {
         "validate failed:\n{stdout}\n{stderr}"
     );
     assert!(stdout.contains("all 64 plants agree"), "{stdout}");
+}
+
+#[test]
+fn validate_agrees_with_a_plant_over_16_lanes() {
+    if !have_adapter() {
+        return;
+    }
+    let o = bin()
+        .args([
+            "validate",
+            "scenarios/paper-mc.toml",
+            "--plants",
+            "8",
+            "--gpu-lanes",
+            "16",
+        ])
+        .args([
+            "--set",
+            "simulation.t_end=0.05",
+            "--set",
+            "simulation.t_settle=0.02",
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "validate failed:\n{stdout}\n{stderr}"
+    );
+    assert!(stdout.contains("all 8 plants agree"), "{stdout}");
+    assert!(stderr.contains("16 invocation(s) per plant"), "{stderr}");
+    // A lane count the kernel does not support is bad input.
+    let o = bin()
+        .args(["validate", "scenarios/paper.toml", "--gpu-lanes", "3"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }
 
 #[test]

@@ -1,26 +1,26 @@
 //! The GPU backend against the CPU reference (f32 and f64), plant by plant.
 //!
-//! One device and pipeline per test binary (a `OnceLock`), shared by every test. Without
-//! an adapter a test prints that it skipped, unless `EDFJ_REQUIRE_GPU` is set, in which
-//! case it fails.
+//! Every test runs both mappings: one invocation per plant (`lanes = 1`) and a plant spread
+//! over 16 invocations. One device per test binary (a `OnceLock`), shared by every test.
+//! Without an adapter a test prints that it skipped, unless `EDFJ_REQUIRE_GPU` is set, in
+//! which case it fails.
 
+mod common;
+
+use common::{gpu_required, scenario, skip_without_gpu};
 use edfj_mc::backend::gpu::{GpuBackend, GpuConfig};
 use edfj_mc::backend::{Backend, BackendError};
+use edfj_mc::metric::column_names;
 use edfj_mc::model::params::RunParams;
 use edfj_mc::sim::metrics::RunMetrics;
 use edfj_mc::sim::run::{simulate, RunOutput};
+use edfj_mc::validate::{
+    failures, rel_diff as rel, worst_per_column, TOL_TRACE as TRACE_REL,
+    TOL_VS_CPU_F32 as REL_VS_CPU_F32, TOL_VS_CPU_F64 as REL_VS_CPU_F64,
+};
 use rand::{Rng, SeedableRng};
-use std::path::Path;
 use std::sync::OnceLock;
 use std::time::Instant;
-
-/// GPU f32 vs CPU f32: relative difference of e_max, e_ult, e_rms, u_max, i_max.
-const REL_VS_CPU_F32: f64 = 3e-4;
-/// GPU f32 vs CPU f64.
-const REL_VS_CPU_F64: f64 = 1e-3;
-/// Traced network outputs and weight norms: |GPU − CPU| over the largest |CPU| of the
-/// field and joint.
-const TRACE_REL: f64 = 1e-3;
 
 static GPU: OnceLock<Option<GpuBackend>> = OnceLock::new();
 
@@ -36,8 +36,8 @@ fn gpu() -> Option<&'static GpuBackend> {
                 );
                 Some(b)
             }
-            Err(BackendError::NoAdapter(m)) if std::env::var_os("EDFJ_REQUIRE_GPU").is_none() => {
-                eprintln!("SKIPPED: no GPU adapter ({m}); set EDFJ_REQUIRE_GPU=1 to fail instead");
+            Err(BackendError::NoAdapter(m)) if !gpu_required() => {
+                skip_without_gpu(&m);
                 None
             }
             Err(e) => panic!("cannot open the GPU backend: {e}"),
@@ -46,89 +46,18 @@ fn gpu() -> Option<&'static GpuBackend> {
     .as_ref()
 }
 
-fn scenario(file: &str, sets: &[&str]) -> RunParams {
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    edfj_mc::scenario::load_file(Path::new(file), &sets)
-        .unwrap()
-        .run
-}
-
-fn rel(got: f64, want: f64) -> f64 {
-    if got == want {
-        0.0
-    } else {
-        (got - want).abs() / want.abs().max(f64::MIN_POSITIVE)
-    }
-}
-
-type Field = (&'static str, fn(&RunMetrics) -> [f64; 3]);
-const FIELDS: [Field; 5] = [
-    ("e_max", |m| m.e_max),
-    ("e_ult", |m| m.e_ult),
-    ("e_rms", |m| m.e_rms),
-    ("u_max", |m| m.u_max),
-    ("i_max", |m| m.i_max),
-];
-
-/// Worst relative difference per metric, with the plant, joint and both values.
-#[derive(Clone, Copy, Debug, Default)]
-struct Worst {
-    rel: f64,
-    plant: usize,
-    joint: usize,
-    gpu: f64,
-    cpu: f64,
-}
-
-/// Compares `gpu` with `cpu` plant by plant; returns the failures (as text) and prints
-/// the worst difference of each metric.
+/// Compares `gpu` with `cpu` plant by plant ([`edfj_mc::validate::failures`]); returns the
+/// failures (as text) and prints the worst difference of each metric column.
 fn compare(label: &str, gpu: &[RunMetrics], cpu: &[RunMetrics], tol: f64) -> Vec<String> {
     assert_eq!(gpu.len(), cpu.len());
-    let mut fails = Vec::new();
-    for (i, (g, c)) in gpu.iter().zip(cpu).enumerate() {
-        if g.diverged != c.diverged {
-            fails.push(format!(
-                "{label}: plant {i}: diverged GPU {} (t {:?}, {} steps) vs CPU {} (t {:?}, {} steps)",
-                g.diverged, g.t_diverged, g.steps, c.diverged, c.t_diverged, c.steps
-            ));
+    for (name, worst) in column_names().iter().zip(worst_per_column(gpu, cpu)) {
+        if let Some((r, plant)) = worst {
+            eprintln!(
+                "{label}: {name}: worst relative difference {r:.2e} (plant {plant}; tolerance {tol:.0e})"
+            );
         }
     }
-    for (name, f) in FIELDS {
-        let mut worst = Worst::default();
-        let mut bad: Vec<Worst> = Vec::new();
-        for (i, (g, c)) in gpu.iter().zip(cpu).enumerate() {
-            if g.diverged || c.diverged {
-                continue;
-            }
-            for j in 0..3 {
-                let w = Worst {
-                    rel: rel(f(g)[j], f(c)[j]),
-                    plant: i,
-                    joint: j,
-                    gpu: f(g)[j],
-                    cpu: f(c)[j],
-                };
-                if w.rel.is_nan() || w.rel > tol {
-                    bad.push(w);
-                }
-                if w.rel.is_nan() || w.rel > worst.rel {
-                    worst = w;
-                }
-            }
-        }
-        eprintln!(
-            "{label}: {name}: worst relative difference {:.2e} (plant {}, joint {}: GPU {:.9e}, CPU {:.9e}; tolerance {tol:.0e})",
-            worst.rel, worst.plant, worst.joint, worst.gpu, worst.cpu
-        );
-        bad.sort_by(|a, b| b.rel.total_cmp(&a.rel));
-        for w in bad.iter().take(5) {
-            fails.push(format!(
-                "{label}: {name}[{}] of plant {}: GPU {:.9e} CPU {:.9e} relative {:.2e} > {tol:.0e}",
-                w.joint, w.plant, w.gpu, w.cpu, w.rel
-            ));
-        }
-    }
-    fails
+    failures(label, gpu, cpu, tol)
 }
 
 fn check_against_cpu(label: &str, plants: &[RunParams], gpu: &[RunMetrics]) {
@@ -168,11 +97,21 @@ fn check_against_cpu(label: &str, plants: &[RunParams], gpu: &[RunMetrics]) {
     );
 }
 
-fn run_gpu(b: &GpuBackend, plants: &[RunParams]) -> Vec<RunMetrics> {
+/// The mappings every test checks.
+const LANES: [usize; 2] = [1, 16];
+
+fn cfg(b: &GpuBackend, lanes: usize) -> GpuConfig {
+    GpuConfig {
+        lanes,
+        ..b.config().clone()
+    }
+}
+
+fn run_gpu(b: &GpuBackend, plants: &[RunParams], lanes: usize) -> Vec<RunMetrics> {
     let t = Instant::now();
-    let m = b.run_chunk(plants).unwrap();
+    let m = b.run_chunk_with(plants, &cfg(b, lanes)).unwrap();
     eprintln!(
-        "GPU: {} plants in {:.2} s",
+        "GPU ({lanes} lanes): {} plants in {:.2} s",
         plants.len(),
         t.elapsed().as_secs_f64()
     );
@@ -186,19 +125,25 @@ fn paper_scenario_matches_cpu() {
         "scenarios/paper.toml",
         &["simulation.t_end=1.0", "simulation.dt=1e-4"],
     );
-    let g = run_gpu(b, std::slice::from_ref(&p));
-    eprintln!("paper GPU: {:?}", g[0]);
-    check_against_cpu("paper", std::slice::from_ref(&p), &g);
-    // closed-loop.md §8, the independent f64 implementation.
-    let want_rms = [0.01896493, 0.00996350, 0.00588402];
-    for j in 0..3 {
-        let r = rel(g[0].e_rms[j], want_rms[j]);
-        assert!(
-            r <= REL_VS_CPU_F64,
-            "paper e_rms[{j}]: GPU {:.8e} vs closed-loop.md {:.8e}: {r:.2e}",
-            g[0].e_rms[j],
-            want_rms[j]
+    for lanes in LANES {
+        let g = run_gpu(b, std::slice::from_ref(&p), lanes);
+        eprintln!("paper GPU ({lanes} lanes): {:?}", g[0]);
+        check_against_cpu(
+            &format!("paper, {lanes} lanes"),
+            std::slice::from_ref(&p),
+            &g,
         );
+        // closed-loop.md §8, the independent f64 implementation.
+        let want_rms = [0.01896493, 0.00996350, 0.00588402];
+        for j in 0..3 {
+            let r = rel(g[0].e_rms[j], want_rms[j]);
+            assert!(
+                r <= REL_VS_CPU_F64,
+                "paper e_rms[{j}] ({lanes} lanes): GPU {:.8e} vs closed-loop.md {:.8e}: {r:.2e}",
+                g[0].e_rms[j],
+                want_rms[j]
+            );
+        }
     }
 }
 
@@ -209,9 +154,15 @@ fn adaptive_scenario_matches_cpu() {
         "scenarios/adaptive.toml",
         &["simulation.t_end=1.0", "simulation.dt=1e-4"],
     );
-    let g = run_gpu(b, std::slice::from_ref(&p));
-    eprintln!("adaptive GPU: {:?}", g[0]);
-    check_against_cpu("adaptive", std::slice::from_ref(&p), &g);
+    for lanes in LANES {
+        let g = run_gpu(b, std::slice::from_ref(&p), lanes);
+        eprintln!("adaptive GPU ({lanes} lanes): {:?}", g[0]);
+        check_against_cpu(
+            &format!("adaptive, {lanes} lanes"),
+            std::slice::from_ref(&p),
+            &g,
+        );
+    }
 }
 
 /// 64 plants of the paper scenario with perturbed actual parameters, three of them
@@ -263,30 +214,36 @@ fn random_plants() -> Vec<RunParams> {
 fn random_plants_match_cpu_and_do_not_depend_on_dispatch_sizes() {
     let Some(b) = gpu() else { return };
     let plants = random_plants();
-    let g = run_gpu(b, &plants);
-    let n_div = g.iter().filter(|m| m.diverged).count();
-    assert!(
-        n_div >= 1,
-        "no plant diverged: the divergence path is untested"
-    );
-    check_against_cpu("random", &plants, &g);
-
-    // Cut into chunks of 24 plants and dispatches of 7 samples: the same numbers.
-    let small = GpuConfig {
-        max_chunk: 24,
-        plant_steps_per_dispatch: usize::MAX,
-        max_steps_per_dispatch: 7,
-    };
-    let t = Instant::now();
-    let g2 = b.run_chunk_with(&plants, &small).unwrap();
-    eprintln!("GPU, small dispatches: {:.2} s", t.elapsed().as_secs_f64());
-    for (i, (a, c)) in g.iter().zip(&g2).enumerate() {
-        // Debug text, so that the NaN e_rms of a plant diverged before t_settle compares.
-        assert_eq!(
-            format!("{a:?}"),
-            format!("{c:?}"),
-            "plant {i}: default dispatches vs chunks of 24 plants × 7 samples"
+    for lanes in LANES {
+        let g = run_gpu(b, &plants, lanes);
+        let n_div = g.iter().filter(|m| m.diverged).count();
+        assert!(
+            n_div >= 1,
+            "no plant diverged: the divergence path is untested"
         );
+        check_against_cpu(&format!("random, {lanes} lanes"), &plants, &g);
+
+        // Cut into chunks of 24 plants and dispatches of 7 samples: the same numbers.
+        let small = GpuConfig {
+            max_chunk: 24,
+            plant_steps_per_dispatch: usize::MAX,
+            max_steps_per_dispatch: 7,
+            lanes,
+        };
+        let t = Instant::now();
+        let g2 = b.run_chunk_with(&plants, &small).unwrap();
+        eprintln!(
+            "GPU ({lanes} lanes), small dispatches: {:.2} s",
+            t.elapsed().as_secs_f64()
+        );
+        for (i, (a, c)) in g.iter().zip(&g2).enumerate() {
+            // Debug text, so that the NaN e_rms of a plant diverged before t_settle compares.
+            assert_eq!(
+                format!("{a:?}"),
+                format!("{c:?}"),
+                "plant {i} ({lanes} lanes): default dispatches vs chunks of 24 plants × 7 samples"
+            );
+        }
     }
 }
 
@@ -301,13 +258,23 @@ fn traced_adaptive_run_matches_cpu() {
             "simulation.t_settle=0.2",
         ],
     );
+    for lanes in LANES {
+        check_traced(b, &p, lanes);
+    }
+}
+
+fn check_traced(b: &GpuBackend, p: &RunParams, lanes: usize) {
     let every = 37;
-    let g: RunOutput = b.simulate_traced(&p, every).unwrap();
-    let untraced = b.run_chunk(std::slice::from_ref(&p)).unwrap();
-    assert_eq!(g.metrics, untraced[0], "traced vs untraced metrics");
+    let g: RunOutput = b.simulate_traced_with(p, every, &cfg(b, lanes)).unwrap();
+    let untraced = run_gpu(b, std::slice::from_ref(p), lanes);
+    assert_eq!(
+        g.metrics, untraced[0],
+        "traced vs untraced metrics ({lanes} lanes)"
+    );
+    eprintln!("trace ({lanes} lanes):");
     for (label, c) in [
-        ("CPU f32", simulate::<f32>(&p, Some(every))),
-        ("CPU f64", simulate::<f64>(&p, Some(every))),
+        ("CPU f32", simulate::<f32>(p, Some(every))),
+        ("CPU f64", simulate::<f64>(p, Some(every))),
     ] {
         assert_eq!(g.trace.len(), c.trace.len(), "trace rows GPU vs {label}");
         for (r, (gr, cr)) in g.trace.iter().zip(&c.trace).enumerate() {
@@ -357,7 +324,7 @@ fn traced_adaptive_run_matches_cpu() {
         assert!(fails.is_empty(), "trace failures:\n{}", fails.join("\n"));
     }
     assert_eq!(g.final_state.len(), edfj_mc::layout::STATE_LEN);
-    let c = simulate::<f32>(&p, None);
+    let c = simulate::<f32>(p, None);
     for (j, (a, b)) in g
         .final_state
         .iter()
@@ -419,10 +386,10 @@ fn bench_throughput() {
         cpu.device()
     );
     for n in counts {
-        let r = edfj_mc::backend::gpu::bench(b, &p, n).unwrap();
+        let r = edfj_mc::bench::measure(b, &p, n, 0, 1).unwrap();
         eprintln!(
             "bench: {} plants × {} steps: {:.3} s wall (warm-up {:.2} s), {:.3e} plant-steps/s on {}",
-            r.plants, r.steps_per_plant, r.wall_s, r.warmup_s, r.plant_steps_per_s, r.device
+            r.plants, r.steps, r.wall_s, r.warmup_s, r.plant_steps_per_s, r.device
         );
     }
 }

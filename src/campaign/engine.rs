@@ -1,121 +1,43 @@
-//! The campaign engine: sample → simulate a chunk on a backend → write the chunk → aggregate.
+//! The campaign engine (`run`): sample → simulate a chunk on a backend → write the chunk →
+//! aggregate → publish.
 //!
-//! Plants are processed in chunks of fixed size aligned to the global plant index. Each
-//! finished chunk is written atomically to `OUT/.partial/chunk-<first plant>.csv`, so a run
-//! killed at any moment can be continued with `--resume` without recomputing finished chunks.
-//! When every chunk is done, the chunks are concatenated into `plants.csv` and the
-//! aggregates (`summary.json`, `histograms/`, `report.html`) are computed from that file;
-//! everything is staged and moved into `OUT` at the end, never clobbering an earlier result
-//! unless `--force` was given. Memory is bounded by the chunk size, whatever the number of
-//! plants.
+//! Plants are processed in chunks of fixed size aligned to the global plant index. The run
+//! holds its output's lock ([`OutDir`]) from start to end. Each finished chunk is written
+//! atomically to the work directory beside the output (`PARENT/.OUT.partial/chunk-<first
+//! plant>.csv`, with the run's identity in `progress.json`), so a run killed at any moment
+//! can be continued with `--resume` without recomputing finished chunks. When every chunk
+//! is done, the chunks are concatenated into `plants.csv` and the aggregates
+//! (`summary.json`, `histograms/`, `report.html`) are computed from that file in the work
+//! directory's `stage/`, which is published as `OUT` in one step (docs/guarantees.md).
+//! Memory is bounded by the chunk size while simulating.
+//!
+//! The chunk size is `--chunk`, or by default a function of the scenario and the plant
+//! range only ([`default_chunk`]; never of the thread count or the device), so that any
+//! machine can resume any run; the backend gets several chunks per call when it prefers
+//! more plants than a chunk holds.
+//!
+//! [`run`] goes through five steps: [`RunPlan::new`] (the plant range, the chunk size and
+//! the run's identity), [`prepare_output`] (under the lock, what the output and its work
+//! directory hold decides between a fresh run, a resumed one, nothing to do, or a
+//! refusal), [`validate_plants`], [`compute_chunks`] and [`finish`] (aggregation,
+//! `scenario.toml`, `manifest.json`, publish).
 
-use super::aggregate::{self, Aggregated, RunInfo};
+use super::aggregate::{self, Input};
+use super::error::{io, CampaignError};
+use super::manifest::{self, Command, Coverage, Manifest, RunRecord};
+use super::pipeline::{self, chunk_paths, Timing};
 use super::shard::Shard;
-use super::table;
-use super::CampaignPlan;
-use crate::backend::{Backend, BackendError};
-use crate::report::output::{check_writable, OutputError, Staged, RESULT_MARKERS};
-use crate::scenario::{load_file, Scenario, ScenarioError};
+use super::{chunkfile, Campaign};
+use crate::backend::Backend;
+use crate::metric::MetricColumn;
+use crate::report::html::RunInfo;
+use crate::report::output::fsops::write_atomic_at;
+use crate::report::output::{fault, OutDir, OutState, PROGRESS};
+use crate::report::summary::Headline;
 use rayon::prelude::*;
-use std::io::Write;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-
-/// A campaign's failure.
-#[derive(Debug, thiserror::Error)]
-pub enum CampaignError {
-    /// Invalid scenario or sampled plant (bad input).
-    #[error("invalid scenario: {0}")]
-    Scenario(#[from] ScenarioError),
-    /// Unusable output directory (bad input).
-    #[error(transparent)]
-    Output(#[from] OutputError),
-    /// Other bad input: flags, shard, an interrupted run that does not match.
-    #[error("{0}")]
-    BadInput(String),
-    /// The backend failed.
-    #[error(transparent)]
-    Backend(#[from] BackendError),
-    /// Reading or writing a file failed.
-    #[error("{0}: {1}")]
-    Io(PathBuf, std::io::Error),
-    /// Inputs of `merge` that do not fit together (bad input).
-    #[error("{0}")]
-    Mismatch(String),
-}
-
-impl CampaignError {
-    /// True for errors caused by the user's input (exit code 2).
-    pub fn is_bad_input(&self) -> bool {
-        matches!(
-            self,
-            CampaignError::Scenario(_)
-                | CampaignError::Output(_)
-                | CampaignError::BadInput(_)
-                | CampaignError::Mismatch(_)
-        )
-    }
-}
-
-pub(crate) fn io<P: Into<PathBuf>>(p: P) -> impl FnOnce(std::io::Error) -> CampaignError {
-    let p = p.into();
-    move |e| CampaignError::Io(p, e)
-}
-
-/// A loaded, validated campaign.
-pub struct Campaign {
-    /// The scenario (after overrides).
-    pub scenario: Scenario,
-    /// Its sampling plan.
-    pub plan: CampaignPlan,
-    /// SHA-256 of the resolved scenario.
-    pub hash: String,
-    /// The scenario file's stem, for titles.
-    pub name: String,
-    /// The scenario path as given.
-    pub path: PathBuf,
-}
-
-impl Campaign {
-    /// Loads and validates a scenario file and its campaign tables.
-    pub fn load(path: &Path, sets: &[String]) -> Result<Campaign, CampaignError> {
-        let scenario = load_file(path, sets)?;
-        Self::from_scenario(scenario, path)
-    }
-
-    /// Validates the campaign tables of a loaded scenario.
-    pub fn from_scenario(scenario: Scenario, path: &Path) -> Result<Campaign, CampaignError> {
-        let plan = CampaignPlan::from_scenario(&scenario)?;
-        Ok(Campaign {
-            hash: scenario_hash(&scenario.source),
-            name: path
-                .file_stem()
-                .map(|s| s.to_string_lossy().to_string())
-                .unwrap_or_else(|| "scenario".into()),
-            path: path.to_path_buf(),
-            scenario,
-            plan,
-        })
-    }
-
-    /// Plant k's sampled values and parameters.
-    pub fn plant(
-        &self,
-        k: usize,
-    ) -> Result<(Vec<f64>, crate::model::params::RunParams), CampaignError> {
-        Ok(self.plan.plant(&self.scenario, k)?)
-    }
-}
-
-/// SHA-256 of the resolved scenario (after overrides), hex encoded.
-pub fn scenario_hash(source: &toml::Table) -> String {
-    use sha2::{Digest, Sha256};
-    let text = toml::to_string(source).unwrap_or_default();
-    Sha256::digest(text.as_bytes())
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
-}
 
 /// How to run a campaign.
 #[derive(Clone, Debug)]
@@ -140,40 +62,87 @@ pub struct RunReport {
     /// The output directory.
     pub out: PathBuf,
     /// Plants covered by this run (its shard).
-    pub plants: std::ops::Range<usize>,
+    pub plants: Range<usize>,
     /// Chunks computed now.
     pub chunks_computed: usize,
     /// Chunks found finished from an interrupted run.
     pub chunks_resumed: usize,
-    /// The aggregates.
-    pub aggregated: Aggregated,
+    /// The headline numbers.
+    pub aggregated: Headline,
     /// Wall time of the simulation and aggregation (s).
     pub wall_s: f64,
     /// The run was already complete (`--resume` on a finished output).
     pub already_complete: bool,
+    /// Where the time went: the pipeline's stages (they overlap), then the aggregation.
+    pub timing: Timing,
+    /// Aggregation and publishing (s).
+    pub aggregate_s: f64,
 }
 
-/// The interrupted run's identity, in `OUT/.partial/progress.json`.
-#[derive(serde::Serialize, serde::Deserialize, PartialEq, Debug)]
-struct Progress {
+/// The interrupted run's identity, in the work directory's `progress.json`.
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone)]
+pub struct Progress {
     scenario_sha256: String,
     first_plant: usize,
     end_plant: usize,
     chunk: usize,
     backend: String,
     precision: String,
+    /// The run was started with `--force`: its result may replace an earlier one (not part
+    /// of the identity).
+    #[serde(default)]
+    replace: bool,
 }
 
-const PARTIAL: &str = ".partial";
-/// Default upper bound on the number of chunks of one run (and so of files in `.partial/`).
+impl Progress {
+    /// `found` is an interrupted run of this same run.
+    fn same_run(&self, found: &Progress) -> bool {
+        self.differences(found).is_empty()
+    }
+
+    /// How `found` (an interrupted run) differs from this run, in words.
+    fn differences(&self, found: &Progress) -> Vec<String> {
+        let mut d = Vec::new();
+        if found.scenario_sha256 != self.scenario_sha256 {
+            d.push(format!(
+                "it is of another scenario or other --set values (scenario sha256 {}… there, {}… here)",
+                &found.scenario_sha256[..found.scenario_sha256.len().min(12)],
+                &self.scenario_sha256[..self.scenario_sha256.len().min(12)]
+            ));
+        }
+        if (found.first_plant, found.end_plant) != (self.first_plant, self.end_plant) {
+            d.push(format!(
+                "it covers plants {}..{}, this run {}..{} (another shard or plant count)",
+                found.first_plant, found.end_plant, self.first_plant, self.end_plant
+            ));
+        }
+        if found.chunk != self.chunk {
+            d.push(format!(
+                "its chunks hold {} plants, this run's {} (pass --chunk {} to continue it)",
+                found.chunk, self.chunk, found.chunk
+            ));
+        }
+        if found.backend != self.backend || found.precision != self.precision {
+            d.push(format!(
+                "it ran on the {} backend in {}, this run on {} in {} (pass --backend {} --precision {})",
+                found.backend, found.precision, self.backend, self.precision, found.backend, found.precision
+            ));
+        }
+        d
+    }
+}
+
+/// Default upper bound on the number of chunks of one run (and so of files in the work
+/// directory).
 pub const MAX_CHUNKS: usize = 4096;
-
-fn chunk_path(partial: &Path, start: usize) -> PathBuf {
-    partial.join(format!("chunk-{start:012}.csv"))
-}
+/// Plant-steps per default chunk (about 6 s of one core).
+pub const CHUNK_PLANT_STEPS: usize = 1 << 21;
+/// Largest default chunk (plants): the pipeline's few batches in flight then take about
+/// 15 MB.
+pub const MAX_CHUNK: usize = 4096;
 
 /// Chunks of a plant range, aligned to multiples of `chunk` in the global plant index.
-pub fn chunks(range: std::ops::Range<usize>, chunk: usize) -> Vec<std::ops::Range<usize>> {
+pub fn chunks(range: Range<usize>, chunk: usize) -> Vec<Range<usize>> {
     let mut out = Vec::new();
     let mut lo = range.start;
     while lo < range.end {
@@ -184,8 +153,73 @@ pub fn chunks(range: std::ops::Range<usize>, chunk: usize) -> Vec<std::ops::Rang
     out
 }
 
+/// The default chunk: a power of two near [`CHUNK_PLANT_STEPS`] / `steps` plants (at most
+/// [`MAX_CHUNK`]), and at least `plants` / [`MAX_CHUNKS`]. It depends only on the
+/// scenario's step count and the number of plants of the run: never on threads or devices.
+pub fn default_chunk(steps: usize, plants: usize) -> usize {
+    let by_work = (CHUNK_PLANT_STEPS / steps.max(1)).clamp(1, MAX_CHUNK);
+    (1usize << by_work.ilog2()).max(plants.div_ceil(MAX_CHUNKS))
+}
+
 fn count_lines(path: &Path) -> std::io::Result<usize> {
     Ok(std::fs::read(path)?.iter().filter(|&&b| b == b'\n').count())
+}
+
+/// The chunk `r` is finished in `work`: its `.csv` has one line per plant and its `.bin`
+/// the size and header of `cols` columns ([`chunkfile`]).
+fn chunk_done(work: &Path, r: &Range<usize>, cols: usize) -> Result<bool, CampaignError> {
+    let (csv, bin) = chunk_paths(work, r.start);
+    if !csv.exists() || count_lines(&csv).map_err(io(&csv))? != r.len() {
+        return Ok(false);
+    }
+    Ok(std::fs::read(&bin)
+        .ok()
+        .is_some_and(|b| chunkfile::Chunk::parse(&b, r.len(), cols).is_some()))
+}
+
+/// What a run covers and how it is cut into chunks.
+pub struct RunPlan {
+    /// The shard's plants.
+    pub range: Range<usize>,
+    /// Plants per chunk (the unit of `--resume`).
+    pub chunk: usize,
+    /// Chunks per backend call.
+    pub per_call: usize,
+    /// Numeric columns of a chunk (sampled parameters and metric columns).
+    cols: usize,
+    /// The run's identity, for `--resume`.
+    progress: Progress,
+}
+
+impl RunPlan {
+    /// The range of `opts.shard`, and the chunk size: `opts.chunk` (one chunk per backend
+    /// call), else [`default_chunk`] (as many chunks per call as the backend prefers).
+    pub fn new(c: &Campaign, backend: &dyn Backend, opts: &RunOptions) -> RunPlan {
+        let range = opts.shard.range(c.plan.plants());
+        let chunk = opts
+            .chunk
+            .unwrap_or_else(|| default_chunk(c.scenario.run.simulation.n_steps(), range.len()))
+            .max(1);
+        let per_call = match opts.chunk {
+            Some(_) => 1,
+            None => backend.preferred_chunk().div_ceil(chunk).max(1),
+        };
+        RunPlan {
+            progress: Progress {
+                scenario_sha256: c.hash.clone(),
+                first_plant: range.start,
+                end_plant: range.end,
+                chunk,
+                backend: backend.name().into(),
+                precision: backend.precision().name().into(),
+                replace: opts.force,
+            },
+            range,
+            chunk,
+            per_call,
+            cols: c.plan.dims() + MetricColumn::COUNT,
+        }
+    }
 }
 
 /// Runs (this shard of) a campaign on `backend`.
@@ -195,105 +229,222 @@ pub fn run(
     opts: &RunOptions,
 ) -> Result<RunReport, CampaignError> {
     let start = Instant::now();
-    let n = c.plan.plants();
-    let range = opts.shard.range(n);
-    // Default: the backend's preference, but at most MAX_CHUNKS chunk files per run.
-    let chunk = opts
-        .chunk
-        .unwrap_or_else(|| {
-            backend
-                .preferred_chunk()
-                .max(range.len().div_ceil(MAX_CHUNKS))
-        })
-        .max(1);
-    let partial = opts.out.join(PARTIAL);
-    let progress = Progress {
-        scenario_sha256: c.hash.clone(),
-        first_plant: range.start,
-        end_plant: range.end,
-        chunk,
-        backend: backend.name().into(),
-        precision: backend.precision().name().into(),
+    let plan = RunPlan::new(c, backend, opts);
+    let mut out = OutDir::open(&opts.out, &[&c.path])?;
+    if let Some(aggregated) = prepare_output(c, &plan, opts, &mut out)? {
+        return Ok(RunReport {
+            out: opts.out.clone(),
+            plants: plan.range,
+            chunks_computed: 0,
+            chunks_resumed: 0,
+            aggregated,
+            wall_s: 0.0,
+            already_complete: true,
+            timing: Timing::default(),
+            aggregate_s: 0.0,
+        });
+    }
+    let t0 = Instant::now();
+    validate_plants(c, plan.range.clone(), opts.progress)?;
+    let validated = t0.elapsed();
+    let work = record_progress(&plan, &mut out)?;
+    let (todo, resumed) = pending_chunks(&plan, &work)?;
+    let mut timing = compute_chunks(c, backend, &plan, &work, &todo, opts.progress)?;
+    timing.validate = validated;
+    crate::report::output::fsops::release_freed_memory();
+    let counts = ChunkCounts {
+        computed: todo.len(),
+        resumed,
+        timing,
     };
+    finish(c, backend, &plan, opts, &mut out, counts, start)
+}
 
-    // Decide what to do with the output directory before any work.
-    if opts.resume && !opts.force && RESULT_MARKERS.iter().any(|m| opts.out.join(m).exists()) {
-        let manifest: serde_json::Value = std::fs::read(opts.out.join("manifest.json"))
-            .ok()
-            .and_then(|b| serde_json::from_slice(&b).ok())
-            .unwrap_or_default();
-        if manifest["scenario_sha256"] == serde_json::Value::String(c.hash.clone())
-            && manifest["first_plant"] == range.start
-            && manifest["end_plant"] == range.end
-        {
-            let aggregated = aggregate::read_summary(&opts.out)?;
-            return Ok(RunReport {
-                out: opts.out.clone(),
-                plants: range,
-                chunks_computed: 0,
-                chunks_resumed: 0,
-                aggregated,
-                wall_s: 0.0,
-                already_complete: true,
-            });
+/// What the work directory holds.
+enum Work {
+    /// No work directory, or one without `progress.json` (an interrupted stage: no
+    /// finished work).
+    Nothing,
+    /// An interrupted run.
+    Run(Progress),
+    /// A `progress.json` that cannot be read (why).
+    Unreadable(String),
+}
+
+fn read_work(out: &OutDir) -> Work {
+    let p = out.work().join(PROGRESS);
+    match std::fs::read(&p) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Work::Nothing,
+        Err(e) => Work::Unreadable(e.to_string()),
+        Ok(b) => match serde_json::from_slice(&b) {
+            Ok(p) => Work::Run(p),
+            Err(e) => Work::Unreadable(e.to_string()),
+        },
+    }
+}
+
+/// The output holds the finished result of the run `plan` describes.
+fn holds_this_result(c: &Campaign, plan: &RunPlan, out: &OutDir) -> bool {
+    Manifest::read(&out.real()).ok().is_some_and(|m| {
+        m.scenario_sha256 == c.hash
+            && m.coverage().is_some_and(|cov| {
+                cov.first_plant == plan.range.start && cov.end_plant == plan.range.end
+            })
+    })
+}
+
+/// Decides, under the output's lock and before any work, what to do with the output and
+/// its work directory. `Ok(Some(headline))`: the run is already complete (`--resume` on
+/// its finished output); `Ok(None)`: go on (a fresh run, or the continuation of the
+/// interrupted run in the work directory).
+pub fn prepare_output(
+    c: &Campaign,
+    plan: &RunPlan,
+    opts: &RunOptions,
+    out: &mut OutDir,
+) -> Result<Option<Headline>, CampaignError> {
+    let state = out.state()?;
+    let mut work = read_work(out);
+    let work_dir = out.work();
+    let results = matches!(state, OutState::Results(_));
+    let this = results && holds_this_result(c, plan, out);
+    if this && matches!(&work, Work::Run(p) if plan.progress.same_run(p)) {
+        // Left by a run killed after publishing its result.
+        out.remove_work().map_err(io(&work_dir))?;
+        work = Work::Nothing;
+    }
+    if opts.resume {
+        if let Work::Run(found) = &work {
+            return resume_checks(plan, opts, out, &state, this, found).map(|()| None);
         }
-        return Err(CampaignError::BadInput(format!(
-            "{}: holds the results of a different campaign or shard; --resume continues only the same one (use --force to overwrite)",
-            opts.out.display()
-        )));
-    }
-    if !opts.resume || !partial.exists() {
-        // A fresh run (also `--resume` with nothing to resume, e.g. a requeued cluster job
-        // that never started): the directory must not hold results.
-        check_writable(&opts.out, opts.force)?;
-    }
-    if partial.exists() {
-        if opts.force && !opts.resume {
-            std::fs::remove_dir_all(&partial).map_err(io(&partial))?;
-        } else if opts.resume {
-            let found: Progress = std::fs::read(partial.join("progress.json"))
-                .ok()
-                .and_then(|b| serde_json::from_slice(&b).ok())
-                .ok_or_else(|| {
-                    CampaignError::BadInput(format!(
-                        "{}: interrupted run without a readable progress.json; use --force to start over",
-                        partial.display()
-                    ))
-                })?;
-            if found != progress {
-                return Err(CampaignError::BadInput(format!(
-                    "{}: the interrupted run differs from this one (it has {found:?}, this run is {progress:?}); use --force to start over",
-                    opts.out.display()
-                )));
-            }
-        } else {
+        if this {
+            return aggregate::read_summary(&out.real()).map(Some);
+        }
+        if results {
             return Err(CampaignError::BadInput(format!(
-                "{}: holds an interrupted run; pass --resume to continue it or --force to start over",
+                "{}: holds the results of a different campaign or shard; --resume continues only the same one (use --force to overwrite)",
                 opts.out.display()
             )));
         }
     }
+    out.check_replaceable(&state, opts.force)?;
+    match work {
+        Work::Nothing => out.clear_work(false)?,
+        _ if opts.force => out.clear_work(true)?,
+        Work::Unreadable(why) => {
+            return Err(CampaignError::BadInput(format!(
+                "{}: an interrupted run without a readable {PROGRESS} ({why}); use --force to start over",
+                work_dir.display()
+            )))
+        }
+        Work::Run(_) => {
+            return Err(CampaignError::BadInput(format!(
+                "{}: holds an interrupted run ({}); pass --resume to continue it or --force to start over",
+                opts.out.display(),
+                work_dir.display()
+            )))
+        }
+    }
+    Ok(None)
+}
 
-    // Every plant of the shard is sampled and validated before any simulation.
-    range
-        .clone()
-        .into_par_iter()
-        .try_for_each(|k| c.plant(k).map(|_| ()))?;
+/// `--resume` of the interrupted run `found`: it must be this run, and its result may
+/// replace what the output holds (an earlier result only when it was started with --force).
+fn resume_checks(
+    plan: &RunPlan,
+    opts: &RunOptions,
+    out: &OutDir,
+    state: &OutState,
+    this: bool,
+    found: &Progress,
+) -> Result<(), CampaignError> {
+    let d = plan.progress.differences(found);
+    if !d.is_empty() {
+        return Err(CampaignError::BadInput(format!(
+            "{}: the interrupted run in {} differs from this one: {}; use --force to start over",
+            opts.out.display(),
+            out.work().display(),
+            d.join("; ")
+        )));
+    }
+    if matches!(state, OutState::Results(_)) && !this && !found.replace {
+        return Err(CampaignError::BadInput(format!(
+            "{}: holds the results of a different campaign or shard, and the interrupted run in {} was not started with --force; use --force to start over",
+            opts.out.display(),
+            out.work().display()
+        )));
+    }
+    out.check_replaceable(state, true)?;
+    Ok(())
+}
 
-    std::fs::create_dir_all(&partial).map_err(io(&partial))?;
-    let pj = partial.join("progress.json");
-    std::fs::write(
-        &pj,
-        serde_json::to_vec_pretty(&progress).unwrap_or_default(),
-    )
-    .map_err(io(&pj))?;
+/// Plants validated per step of the pre-pass (the unit of its progress).
+const VALIDATE_BLOCK: usize = 1 << 16;
 
-    let all = chunks(range.clone(), chunk);
+/// Samples and validates every plant of `range` before any simulation (an invalid sampled
+/// plant is bad input). A long pre-pass says how long it will take and shows progress.
+pub fn validate_plants(
+    c: &Campaign,
+    range: Range<usize>,
+    progress: bool,
+) -> Result<(), CampaignError> {
+    let t0 = Instant::now();
+    let mut bar = None;
+    let mut lo = range.start;
+    while lo < range.end {
+        let hi = (lo + VALIDATE_BLOCK).min(range.end);
+        (lo..hi)
+            .into_par_iter()
+            .try_for_each(|k| c.plant(k).map(|_| ()))?;
+        if lo == range.start && hi < range.end {
+            let per_plant = t0.elapsed().as_secs_f64() / (hi - lo) as f64;
+            let estimate = per_plant * range.len() as f64;
+            if estimate > 10.0 {
+                eprintln!(
+                    "validating the {} sampled plants before simulating them takes about {}",
+                    range.len(),
+                    crate::report::number::duration_words(estimate)
+                );
+            }
+            bar = progress_bar(progress && estimate > 2.0, range.len() as u64, 0);
+        }
+        if let Some(b) = &bar {
+            b.set_position((hi - range.start) as u64);
+        }
+        lo = hi;
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    Ok(())
+}
+
+/// Creates the work directory and records the run's identity in it (atomically; a resumed
+/// run keeps the file it found).
+fn record_progress(plan: &RunPlan, out: &mut OutDir) -> Result<PathBuf, CampaignError> {
+    let work = out.create_work().map_err(io(out.work()))?;
+    let pj = work.join(PROGRESS);
+    if pj.exists() {
+        return Ok(work);
+    }
+    let text =
+        serde_json::to_vec_pretty(&plan.progress).map_err(super::error::encode_err(PROGRESS))?;
+    write_atomic_at(&pj, &text, "progress").map_err(io(&pj))?;
+    fault::point("after-progress");
+    Ok(work)
+}
+
+/// The chunks still to compute, with the number already finished.
+fn pending_chunks(
+    plan: &RunPlan,
+    work: &Path,
+) -> Result<(Vec<Range<usize>>, usize), CampaignError> {
+    let all = chunks(plan.range.clone(), plan.chunk);
+    let cols = plan.cols;
     let mut todo = Vec::new();
     let mut resumed = 0;
     for r in &all {
-        let p = chunk_path(&partial, r.start);
-        if p.exists() && count_lines(&p).map_err(io(&p))? == r.len() {
+        if chunk_done(work, r, cols)? {
             resumed += 1;
         } else {
             todo.push(r.clone());
@@ -302,115 +453,120 @@ pub fn run(
     if resumed > 0 {
         eprintln!("resuming: {resumed} of {} chunks already done", all.len());
     }
+    Ok((todo, resumed))
+}
+
+/// Simulates the chunks `todo` ([`RunPlan::per_call`] per backend call) through the
+/// pipeline ([`pipeline`]), each chunk written atomically into the work directory.
+pub fn compute_chunks(
+    c: &Campaign,
+    backend: &dyn Backend,
+    plan: &RunPlan,
+    work: &Path,
+    todo: &[Range<usize>],
+    progress: bool,
+) -> Result<Timing, CampaignError> {
+    let left: usize = todo.iter().map(|r| r.len()).sum();
     let bar = progress_bar(
-        opts.progress,
-        range.len() as u64,
-        (range.len() - todo.iter().map(|r| r.len()).sum::<usize>()) as u64,
+        progress,
+        plan.range.len() as u64,
+        (plan.range.len() - left) as u64,
     );
-    let spec = c.plan.spec();
-    for r in &todo {
-        let mut values = Vec::with_capacity(r.len());
-        let mut params = Vec::with_capacity(r.len());
-        for k in r.clone() {
-            let (v, p) = c.plant(k)?;
-            values.push(v);
-            params.push(p);
-        }
-        let metrics = backend.run_chunk(&params)?;
-        if metrics.len() != params.len() {
-            return Err(BackendError::Gpu(format!(
-                "backend returned {} results for {} plants",
-                metrics.len(),
-                params.len()
-            ))
-            .into());
-        }
-        let mut text = String::with_capacity(r.len() * 400);
-        for (i, k) in r.clone().enumerate() {
-            let pass = (!spec.is_empty()).then(|| spec.passes(&metrics[i]));
-            text.push_str(&table::row(k, &values[i], &metrics[i], pass));
-        }
-        let p = chunk_path(&partial, r.start);
-        let tmp = p.with_extension("csv.tmp");
-        {
-            let mut f = std::fs::File::create(&tmp).map_err(io(&tmp))?;
-            f.write_all(text.as_bytes()).map_err(io(&tmp))?;
-            f.sync_all().map_err(io(&tmp))?;
-        }
-        std::fs::rename(&tmp, &p).map_err(io(&p))?;
+    let calls: Vec<Vec<Range<usize>>> = todo.chunks(plan.per_call).map(<[_]>::to_vec).collect();
+    let tick = |n: u64| {
         if let Some(b) = &bar {
-            b.inc(r.len() as u64);
+            b.inc(n);
         }
-    }
+    };
+    let timing = pipeline::run(c, backend, work, &calls, &tick)?;
     if let Some(b) = bar {
         b.finish_and_clear();
         eprintln!("writing plants.csv, statistics, histograms and the report…");
     }
+    Ok(timing)
+}
 
-    // Aggregate into a staged output, then move it into place.
-    let stage = Staged::new(&opts.out).map_err(io(&opts.out))?;
-    let inputs: Vec<aggregate::Input> = all
+/// Chunks computed and resumed by a run.
+#[derive(Clone, Copy, Debug)]
+pub struct ChunkCounts {
+    /// Computed now.
+    pub computed: usize,
+    /// Found finished.
+    pub resumed: usize,
+    /// Where the chunks' time went.
+    pub timing: Timing,
+}
+
+/// Aggregates the chunks into a staged output with `scenario.toml` and `manifest.json`
+/// (written last), and publishes it.
+pub fn finish(
+    c: &Campaign,
+    backend: &dyn Backend,
+    plan: &RunPlan,
+    opts: &RunOptions,
+    out: &mut OutDir,
+    counts: ChunkCounts,
+    start: Instant,
+) -> Result<RunReport, CampaignError> {
+    let work = out.work();
+    let agg_start = Instant::now();
+    let stage = out.stage().map_err(io(&work))?;
+    let inputs: Vec<Input> = chunks(plan.range.clone(), plan.chunk)
         .iter()
-        .map(|r| aggregate::Input {
-            path: chunk_path(&partial, r.start),
-            has_header: false,
+        .map(|r| Input::Chunk {
+            rows: chunk_paths(&work, r.start).0,
+            numbers: chunk_paths(&work, r.start).1,
+            plants: r.clone(),
         })
         .collect();
     let info = RunInfo {
-        name: c.name.clone(),
-        scenario_hash: c.hash.clone(),
-        seed: c.plan.seed(),
-        method: c.plan.method().as_str().to_string(),
+        scenario: c.name.clone(),
+        tool_version: env!("CARGO_PKG_VERSION").into(),
         backend: backend.name().to_string(),
         device: backend.device(),
-        plants_total: n,
+        seed: c.plan.seed(),
+        method: c.plan.method().as_str().to_string(),
         wall_time_s: start.elapsed().as_secs_f64(),
     };
-    let aggregated = aggregate::aggregate(&stage, &inputs, &c.plan, range.clone(), &info)?;
+    let aggregated = aggregate::aggregate(&stage, &inputs, c, plan.range.clone(), info)?;
     let scn_path = stage.path("scenario.toml");
-    std::fs::write(
-        &scn_path,
-        toml::to_string(&c.scenario.source).unwrap_or_default(),
-    )
-    .map_err(io(&scn_path))?;
+    std::fs::write(&scn_path, c.scenario_toml()?).map_err(io(&scn_path))?;
     let wall = start.elapsed().as_secs_f64();
-    let manifest = serde_json::json!({
-        "tool": "edfj-mc",
-        "version": env!("CARGO_PKG_VERSION"),
-        "command": "run",
-        "scenario": c.path.display().to_string(),
-        "scenario_sha256": c.hash,
-        "seed": c.plan.seed(),
-        "method": c.plan.method().as_str(),
-        "backend": backend.name(),
-        "precision": backend.precision().name(),
-        "device": backend.device(),
-        "plants_total": n,
-        "shard": opts.shard,
-        "first_plant": range.start,
-        "end_plant": range.end,
-        "plants_covered": range.len(),
-        "chunk": chunk,
-        "chunks_computed": todo.len(),
-        "chunks_resumed": resumed,
-        "wall_time_s": wall,
-    });
-    let mpath = stage.path("manifest.json");
-    std::fs::write(
-        &mpath,
-        serde_json::to_string_pretty(&manifest).unwrap_or_default() + "\n",
-    )
-    .map_err(io(&mpath))?;
-    stage.commit().map_err(io(&opts.out))?;
-    std::fs::remove_dir_all(&partial).map_err(io(&partial))?;
+    let manifest = Manifest::new(
+        &c.hash,
+        backend.name(),
+        backend.precision().name(),
+        &backend.device(),
+        Command::Run(RunRecord {
+            coverage: Coverage {
+                scenario: c.path.display().to_string(),
+                seed: c.plan.seed(),
+                method: c.plan.method().as_str().to_string(),
+                plants_total: c.plan.plants(),
+                first_plant: plan.range.start,
+                end_plant: plan.range.end,
+                plants_covered: plan.range.len(),
+                wall_time_s: wall,
+            },
+            shard: opts.shard,
+            chunk: plan.chunk,
+            chunks_computed: counts.computed,
+            chunks_resumed: counts.resumed,
+        }),
+    );
+    let mp = stage.path(manifest::FILE);
+    manifest.write(&mp).map_err(io(&mp))?;
+    out.publish(stage).map_err(io(&opts.out))?;
     Ok(RunReport {
         out: opts.out.clone(),
-        plants: range,
-        chunks_computed: todo.len(),
-        chunks_resumed: resumed,
+        plants: plan.range.clone(),
+        chunks_computed: counts.computed,
+        chunks_resumed: counts.resumed,
         aggregated,
-        wall_s: wall,
+        wall_s: start.elapsed().as_secs_f64(),
         already_complete: false,
+        timing: counts.timing,
+        aggregate_s: agg_start.elapsed().as_secs_f64(),
     })
 }
 
@@ -429,163 +585,4 @@ fn progress_bar(enabled: bool, total: u64, done: u64) -> Option<indicatif::Progr
     b.set_position(done);
     b.reset_eta();
     Some(b)
-}
-
-/// One shard's output, as `merge` reads it.
-struct ShardOutput {
-    dir: PathBuf,
-    manifest: serde_json::Value,
-    first: usize,
-}
-
-/// Combines the outputs of the shards of one campaign into `out`. Refuses shards of
-/// different scenarios, missing or duplicate plants; the result's `plants.csv` and
-/// `summary.json` are byte-identical to those of the unsharded run.
-pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<RunReport, CampaignError> {
-    let start = Instant::now();
-    if dirs.is_empty() {
-        return Err(CampaignError::BadInput(
-            "merge needs at least one shard directory".into(),
-        ));
-    }
-    let mut shards = Vec::new();
-    for d in dirs {
-        let mp = d.join("manifest.json");
-        let manifest: serde_json::Value = std::fs::read(&mp)
-            .map_err(|e| {
-                CampaignError::BadInput(format!("{}: not a campaign output ({e})", mp.display()))
-            })
-            .and_then(|b| {
-                serde_json::from_slice(&b).map_err(|e| {
-                    CampaignError::BadInput(format!("{}: unreadable ({e})", mp.display()))
-                })
-            })?;
-        if manifest["command"] != "run" && manifest["command"] != "merge" {
-            return Err(CampaignError::BadInput(format!(
-                "{}: not the output of `run`",
-                d.display()
-            )));
-        }
-        let first = manifest["first_plant"].as_u64().ok_or_else(|| {
-            CampaignError::BadInput(format!("{}: manifest has no first_plant", mp.display()))
-        })? as usize;
-        shards.push(ShardOutput {
-            dir: d.clone(),
-            manifest,
-            first,
-        });
-    }
-    let hash0 = shards[0].manifest["scenario_sha256"].clone();
-    let total0 = shards[0].manifest["plants_total"].clone();
-    for s in &shards[1..] {
-        if s.manifest["scenario_sha256"] != hash0 {
-            return Err(CampaignError::Mismatch(format!(
-                "{} and {} are shards of different scenarios (sha256 {} vs {})",
-                shards[0].dir.display(),
-                s.dir.display(),
-                hash0,
-                s.manifest["scenario_sha256"]
-            )));
-        }
-        if s.manifest["plants_total"] != total0 {
-            return Err(CampaignError::Mismatch(format!(
-                "{} and {} are shards of campaigns of different sizes ({} vs {} plants)",
-                shards[0].dir.display(),
-                s.dir.display(),
-                total0,
-                s.manifest["plants_total"]
-            )));
-        }
-    }
-    shards.sort_by_key(|s| s.first);
-    let scn_path = shards[0].dir.join("scenario.toml");
-    let c = Campaign::load(&scn_path, &[])?;
-    if serde_json::Value::String(c.hash.clone()) != hash0 {
-        return Err(CampaignError::Mismatch(format!(
-            "{}: does not match the hash in its manifest",
-            scn_path.display()
-        )));
-    }
-    check_writable(out, force)?;
-    let n = c.plan.plants();
-    let stage = Staged::new(out).map_err(io(out))?;
-    let inputs: Vec<aggregate::Input> = shards
-        .iter()
-        .map(|s| aggregate::Input {
-            path: s.dir.join("plants.csv"),
-            has_header: true,
-        })
-        .collect();
-    let join = |key: &str| -> String {
-        let mut v: Vec<String> = shards
-            .iter()
-            .filter_map(|s| s.manifest[key].as_str().map(String::from))
-            .collect();
-        v.dedup();
-        v.join("; ")
-    };
-    let shard_wall: f64 = shards
-        .iter()
-        .filter_map(|s| s.manifest["wall_time_s"].as_f64())
-        .sum();
-    let info = RunInfo {
-        name: shards[0].manifest["scenario"]
-            .as_str()
-            .and_then(|p| {
-                Path::new(p)
-                    .file_stem()
-                    .map(|s| s.to_string_lossy().to_string())
-            })
-            .unwrap_or_else(|| c.name.clone()),
-        scenario_hash: c.hash.clone(),
-        seed: c.plan.seed(),
-        method: c.plan.method().as_str().into(),
-        backend: join("backend"),
-        device: join("device"),
-        plants_total: n,
-        wall_time_s: shard_wall,
-    };
-    let aggregated = aggregate::aggregate(&stage, &inputs, &c.plan, 0..n, &info)?;
-    let sp = stage.path("scenario.toml");
-    std::fs::copy(&scn_path, &sp).map_err(io(&sp))?;
-    let manifest = serde_json::json!({
-        "tool": "edfj-mc",
-        "version": env!("CARGO_PKG_VERSION"),
-        "command": "merge",
-        "scenario": shards[0].manifest["scenario"],
-        "scenario_sha256": c.hash,
-        "seed": c.plan.seed(),
-        "method": c.plan.method().as_str(),
-        "backend": join("backend"),
-        "precision": join("precision"),
-        "device": join("device"),
-        "plants_total": n,
-        "first_plant": 0,
-        "end_plant": n,
-        "plants_covered": n,
-        "shards": shards.iter().map(|s| serde_json::json!({
-            "dir": s.dir.display().to_string(),
-            "first_plant": s.manifest["first_plant"],
-            "end_plant": s.manifest["end_plant"],
-            "wall_time_s": s.manifest["wall_time_s"],
-        })).collect::<Vec<_>>(),
-        "wall_time_s": shard_wall,
-        "merge_wall_time_s": start.elapsed().as_secs_f64(),
-    });
-    let mp = stage.path("manifest.json");
-    std::fs::write(
-        &mp,
-        serde_json::to_string_pretty(&manifest).unwrap_or_default() + "\n",
-    )
-    .map_err(io(&mp))?;
-    stage.commit().map_err(io(out))?;
-    Ok(RunReport {
-        out: out.to_path_buf(),
-        plants: 0..n,
-        chunks_computed: 0,
-        chunks_resumed: 0,
-        aggregated,
-        wall_s: start.elapsed().as_secs_f64(),
-        already_complete: false,
-    })
 }

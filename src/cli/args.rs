@@ -1,6 +1,7 @@
-//! Raw command-line flags (clap). Validation of their values happens in the commands,
-//! before any work starts.
+//! Raw command-line flags (clap). Clap checks the choices (`--backend`, `--precision`);
+//! validation of the other values happens in the commands, before any work starts.
 
+use crate::backend::Precision;
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
@@ -23,12 +24,36 @@ pub enum Command {
     Run(RunArgs),
     /// Combine the outputs of the shards of one campaign.
     Merge(MergeArgs),
-    /// Re-simulate one plant of a campaign with its full trajectory and figures.
+    /// Re-simulate one plant of a campaign (or of a worst-case search) with its trajectory.
     Replay(ReplayArgs),
+    /// Search the [uncertainty] box for the plant that breaks the spec worst.
+    Worst(WorstArgs),
+    /// The largest scale k of the declared uncertainty with no failing plant found.
+    Margin(MarginArgs),
     /// Run the same plants on the CPU and the GPU; non-zero exit on a mismatch.
     Validate(ValidateArgs),
     /// Plant-steps per second of each backend.
     Bench(BenchArgs),
+    /// Print the generated WGSL kernel of one variant (for reading it).
+    #[command(hide = true)]
+    GpuKernel(GpuKernelArgs),
+}
+
+/// `edfj-mc gpu-kernel` (hidden).
+#[derive(clap::Args, Debug)]
+pub struct GpuKernelArgs {
+    /// Invocations per plant (1: one per plant; 2..64: a plant over a workgroup).
+    #[arg(long, default_value_t = 1)]
+    pub gpu_lanes: usize,
+    /// Disturbance windows the kernel is compiled for.
+    #[arg(long, default_value_t = 2)]
+    pub windows: usize,
+    /// The traced variant (writes the trace of plant 0).
+    #[arg(long)]
+    pub traced: bool,
+    /// The CPU-device variant (network weights and memories flushed below 2^-60).
+    #[arg(long)]
+    pub flush: bool,
 }
 
 /// Which backend integrates the plants.
@@ -40,6 +65,33 @@ pub enum BackendKind {
     Cpu,
     /// The WGSL kernels through wgpu/Vulkan (f32).
     Gpu,
+}
+
+/// The precision of the CPU backend's integration.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum PrecisionArg {
+    /// IEEE single precision (as on the GPU).
+    F32,
+    /// IEEE double precision (the reference).
+    F64,
+}
+
+impl From<PrecisionArg> for Precision {
+    fn from(p: PrecisionArg) -> Precision {
+        match p {
+            PrecisionArg::F32 => Precision::F32,
+            PrecisionArg::F64 => Precision::F64,
+        }
+    }
+}
+
+impl From<Precision> for PrecisionArg {
+    fn from(p: Precision) -> PrecisionArg {
+        match p {
+            Precision::F32 => PrecisionArg::F32,
+            Precision::F64 => PrecisionArg::F64,
+        }
+    }
 }
 
 /// Flags shared by the commands that load a scenario.
@@ -59,8 +111,8 @@ pub struct BackendArgs {
     #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
     pub backend: BackendKind,
     /// Precision of the CPU backend (the GPU backend is f32).
-    #[arg(long)]
-    pub precision: Option<String>,
+    #[arg(long, value_enum)]
+    pub precision: Option<PrecisionArg>,
     /// GPU adapter to use (substring of its name, as listed in errors and manifests).
     #[arg(long)]
     pub adapter: Option<String>,
@@ -71,6 +123,11 @@ pub struct BackendArgs {
     /// lane path (bit-identical results); default: 8 with AVX-512, else 4.
     #[arg(long, value_name = "N")]
     pub cpu_lanes: Option<usize>,
+    /// GPU invocations per plant: 1 (a plant in one invocation's registers) or 2, 4, 8,
+    /// 16, 32, 64 (a plant spread over a workgroup). Default: 1 on CPU Vulkan devices, 16
+    /// on GPUs.
+    #[arg(long, value_name = "N")]
+    pub gpu_lanes: Option<usize>,
 }
 
 /// `edfj-mc simulate`.
@@ -116,9 +173,18 @@ pub struct BenchArgs {
     /// Width of the f64 lane rows (1: scalar rows only); default: 8 with AVX-512, else 4.
     #[arg(long, value_name = "N")]
     pub cpu_lanes: Option<usize>,
+    /// GPU invocations per plant to measure (default: 1 and 16).
+    #[arg(long, value_name = "N")]
+    pub gpu_lanes: Option<usize>,
     /// Print a JSON array of rows instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Plants of the `host` row (a whole campaign of 2-step plants without integration;
+    /// CPU and auto; default 10⁵) and of the `campaign` row (a whole campaign on the GPU,
+    /// showing the host's work overlapping the device's; default 10⁵, 10⁴ on a CPU Vulkan
+    /// device); 0 leaves them out.
+    #[arg(long)]
+    pub campaign_plants: Option<usize>,
 }
 
 /// `edfj-mc run`.
@@ -136,8 +202,11 @@ pub struct RunArgs {
     /// Sampling seed (same as `--set sampling.seed=S`).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Run shard s of S (plants ⌊sN/S⌋..⌊(s+1)N/S⌋); default from SLURM_ARRAY_TASK_ID and
-    /// SLURM_ARRAY_TASK_COUNT when both are set, else the whole campaign.
+    /// Run shard s of S (plants ⌊sN/S⌋..⌊(s+1)N/S⌋). Without it: from Slurm's
+    /// SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT when both are set, else from a Kubernetes
+    /// indexed Job's JOB_COMPLETION_INDEX with the count in EDFJ_SHARD_COUNT (one without the
+    /// other is an error), else the whole campaign. --shard wins over Slurm, Slurm over
+    /// Kubernetes.
     #[arg(long, value_name = "s/S")]
     pub shard: Option<String>,
     /// Overwrite an output directory that holds results or an interrupted run.
@@ -189,8 +258,8 @@ pub struct ReplayArgs {
     #[arg(long, value_enum)]
     pub backend: Option<BackendKind>,
     /// Precision of the CPU backend (default: the campaign's).
-    #[arg(long)]
-    pub precision: Option<String>,
+    #[arg(long, value_enum)]
+    pub precision: Option<PrecisionArg>,
     /// GPU adapter (substring of its name).
     #[arg(long)]
     pub adapter: Option<String>,
@@ -209,6 +278,9 @@ pub struct ValidateArgs {
     /// GPU adapter (substring of its name).
     #[arg(long)]
     pub adapter: Option<String>,
+    /// GPU invocations per plant (default: the device's; see `simulate --help`).
+    #[arg(long, value_name = "N")]
+    pub gpu_lanes: Option<usize>,
     /// Worst plants to print.
     #[arg(long, default_value_t = 5)]
     pub show: usize,
@@ -216,4 +288,68 @@ pub struct ValidateArgs {
     /// lane path (bit-identical results); default: 8 with AVX-512, else 4.
     #[arg(long, value_name = "N")]
     pub cpu_lanes: Option<usize>,
+}
+
+/// Flags shared by `worst` and `margin`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct SearchArgs {
+    /// Seed of the search (default: the scenario's [sampling] seed, else 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Tail probability Q cut from each unbounded side (normal, lognormal) of the box.
+    #[arg(long, default_value_t = 1e-3)]
+    pub tail: f64,
+    /// First CMA-ES population (default: max(4 + ⌊3 ln d⌋, ⌊budget/32⌋)).
+    #[arg(long)]
+    pub population: Option<usize>,
+    /// Overwrite an output directory that already holds results.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `edfj-mc worst`.
+#[derive(clap::Args, Debug)]
+pub struct WorstArgs {
+    /// Scenario and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Plants to simulate at most.
+    #[arg(long, default_value_t = 1024)]
+    pub budget: usize,
+    /// `margin` (the spec margin, minimised), a metric column such as `e_ult_3` or a metric
+    /// such as `e_ult` (its largest joint), maximised.
+    #[arg(long, default_value = "margin")]
+    pub objective: String,
+    /// Search flags.
+    #[command(flatten)]
+    pub search: SearchArgs,
+    /// Backend selection.
+    #[command(flatten)]
+    pub backend: BackendArgs,
+}
+
+/// `edfj-mc margin`.
+#[derive(clap::Args, Debug)]
+pub struct MarginArgs {
+    /// Scenario and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Plants to simulate at most in each level's search.
+    #[arg(long, default_value_t = 512)]
+    pub budget: usize,
+    /// Stop when k_fail/k_pass ≤ 1 + TOL.
+    #[arg(long, default_value_t = 0.05)]
+    pub tol: f64,
+    /// Search flags.
+    #[command(flatten)]
+    pub search: SearchArgs,
+    /// Backend selection.
+    #[command(flatten)]
+    pub backend: BackendArgs,
 }

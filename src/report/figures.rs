@@ -1,6 +1,7 @@
 //! The paper's figures from a trace: Fig. 1 (tracking of each joint and its error),
 //! Fig. 2 (each SRWNN's output and ĝ) and Fig. 3 (L2 norms of the weights), as PNG.
 
+use super::number::axis_tick;
 use crate::sim::run::TraceRow;
 use plotters::prelude::*;
 use std::io;
@@ -68,7 +69,7 @@ fn panel<DB: DrawingBackend>(
         .y_desc(y_desc)
         .label_style((FONT, 14))
         .axis_desc_style((FONT, 15))
-        .y_label_formatter(&|v| format_tick(*v, y0, y1))
+        .y_label_formatter(&|v| axis_tick(*v, y0, y1))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(err)?;
@@ -104,24 +105,6 @@ fn panel<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Tick labels for an axis spanning [lo, hi]: enough decimals to tell ticks apart
-/// (ticks are about a tenth of the span apart), scientific notation for very large or very
-/// small magnitudes, and 0 for values that are zero up to round-off.
-pub fn format_tick(v: f64, lo: f64, hi: f64) -> String {
-    let span = (hi - lo).abs().max(f64::MIN_POSITIVE);
-    let mag = lo.abs().max(hi.abs());
-    if v.abs() < 1e-9 * span {
-        return "0".into();
-    }
-    if !(1e-3..1e5).contains(&mag) {
-        let digits = ((mag / span).log10().ceil().max(0.0) as usize + 1).min(6);
-        return format!("{v:.digits$e}");
-    }
-    let step = span / 10.0;
-    let decimals = (-step.log10()).ceil().clamp(0.0, 8.0) as usize;
-    format!("{v:.decimals$}")
-}
-
 fn series_of(rows: &[TraceRow], f: impl Fn(&TraceRow) -> f64) -> Vec<(f64, f64)> {
     rows.iter().map(|r| (r.t, f(r))).collect()
 }
@@ -144,20 +127,37 @@ pub fn write_figures(dir: &Path, rows: &[TraceRow], title: &str) -> io::Result<V
         return Ok(Vec::new());
     }
     let t_end = rows.last().map(|r| r.t).unwrap_or(1.0).max(1e-9);
-    let mut written = Vec::new();
+    let written = vec![
+        dir.join("fig1_tracking.png"),
+        dir.join("fig2_networks.png"),
+        dir.join("fig3_weights.png"),
+    ];
+    fig1_tracking(&written[0], rows, title, t_end)?;
+    fig2_networks(&written[1], rows, title, t_end)?;
+    fig3_weights(&written[2], rows, title, t_end)?;
+    Ok(written)
+}
 
-    // Fig. 1: q_i with q_d,i, and e_i.
-    let p1 = dir.join("fig1_tracking.png");
-    {
-        let root = BitMapBackend::new(&p1, (1500, 1150)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        let root = root
-            .titled(
-                &format!("Fig. 1 — tracking results and errors ({title})"),
-                (FONT, 26),
-            )
-            .map_err(err)?;
-        let cells = root.split_evenly((3, 2));
+/// A white figure of `size` pixels with a title, split into `grid` (rows, columns) panels,
+/// each drawn by `draw` from its cells.
+fn figure(
+    path: &Path,
+    size: (u32, u32),
+    title: &str,
+    grid: (usize, usize),
+    draw: impl FnOnce(&[DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>]) -> io::Result<()>,
+) -> io::Result<()> {
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let root = root.titled(title, (FONT, 26)).map_err(err)?;
+    draw(&root.split_evenly(grid))?;
+    root.present().map_err(err)
+}
+
+/// Fig. 1: q_i with q_d,i, and e_i.
+fn fig1_tracking(path: &Path, rows: &[TraceRow], title: &str, t_end: f64) -> io::Result<()> {
+    let heading = format!("Fig. 1 — tracking results and errors ({title})");
+    figure(path, (1500, 1150), &heading, (3, 2), |cells| {
         for j in 0..3 {
             let track = [
                 Series {
@@ -194,22 +194,14 @@ pub fn write_figures(dir: &Path, rows: &[TraceRow], title: &str) -> io::Result<V
                 &e,
             )?;
         }
-        root.present().map_err(err)?;
-    }
-    written.push(p1);
+        Ok(())
+    })
+}
 
-    // Fig. 2: network outputs and ĝ.
-    let p2 = dir.join("fig2_networks.png");
-    {
-        let root = BitMapBackend::new(&p2, (1500, 1000)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        let root = root
-            .titled(
-                &format!("Fig. 2 — SRWNN outputs and ĝ ({title})"),
-                (FONT, 26),
-            )
-            .map_err(err)?;
-        let cells = root.split_evenly((2, 2));
+/// Fig. 2: network outputs and ĝ.
+fn fig2_networks(path: &Path, rows: &[TraceRow], title: &str, t_end: f64) -> io::Result<()> {
+    let heading = format!("Fig. 2 — SRWNN outputs and ĝ ({title})");
+    figure(path, (1500, 1000), &heading, (2, 2), |cells| {
         panel(
             &cells[0],
             "(a) SRWNN1: estimate of Ξr (robot dynamics)",
@@ -237,23 +229,14 @@ pub fn write_figures(dir: &Path, rows: &[TraceRow], title: &str) -> io::Result<V
             "ĝ (H)",
             t_end,
             &per_joint(rows, "ĝ", |r| r.g_hat),
-        )?;
-        root.present().map_err(err)?;
-    }
-    written.push(p2);
+        )
+    })
+}
 
-    // Fig. 3: weight norms.
-    let p3 = dir.join("fig3_weights.png");
-    {
-        let root = BitMapBackend::new(&p3, (1500, 520)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        let root = root
-            .titled(
-                &format!("Fig. 3 — L2 norms of the SRWNN weights ({title})"),
-                (FONT, 26),
-            )
-            .map_err(err)?;
-        let cells = root.split_evenly((1, 3));
+/// Fig. 3: weight norms.
+fn fig3_weights(path: &Path, rows: &[TraceRow], title: &str, t_end: f64) -> io::Result<()> {
+    let heading = format!("Fig. 3 — L2 norms of the SRWNN weights ({title})");
+    figure(path, (1500, 520), &heading, (1, 3), |cells| {
         panel(
             &cells[0],
             "(a) SRWNN1: ‖Ŵr‖",
@@ -274,9 +257,6 @@ pub fn write_figures(dir: &Path, rows: &[TraceRow], title: &str) -> io::Result<V
             "L2 norm",
             t_end,
             &per_joint(rows, "‖Ŵe‖", |r| r.we_norm),
-        )?;
-        root.present().map_err(err)?;
-    }
-    written.push(p3);
-    Ok(written)
+        )
+    })
 }

@@ -4,5 +4,8 @@ pub mod figures;
 pub mod font;
 pub mod histplot;
 pub mod html;
+pub mod number;
 pub mod output;
+pub mod search;
+pub mod summary;
 pub mod trajectory;

@@ -12,8 +12,10 @@
 //!   h = (n − 1)·p, Q(p) = x_⌊h⌋ + (h − ⌊h⌋)·(x_⌊h⌋+1 − x_⌊h⌋).
 //! - Every statistic is `None` when `count == 0`, so the JSON carries `null`, never NaN.
 //!
-//! Sorting is done once with [`f64::total_cmp`]; all reductions are sequential.
+//! Sorting is done once with [`f64::total_cmp`] ([`summarize_sorted`] takes the sorted values
+//! from the caller, who sorts each column once); all reductions are sequential.
 
+use super::normal::norm_quantile;
 use serde::{Deserialize, Serialize};
 
 /// z for a two-sided 95 % interval: Φ⁻¹(0.975).
@@ -44,8 +46,49 @@ pub struct MetricSummary {
 
 /// Summarises the finite values of `values` (see the module docs for the definitions).
 pub fn summarize(values: &[f64]) -> MetricSummary {
-    let mut xs: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+    let xs: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+    let mut sorted = xs.clone();
+    sorted.sort_unstable_by(f64::total_cmp);
+    summarize_sorted(&xs, &sorted)
+}
+
+/// [`summarize`] of the finite values `xs` (in their original order, for the mean and the
+/// standard deviation) given them `sorted` ascending (for the order statistics): the same
+/// numbers without sorting again.
+pub fn summarize_sorted(xs: &[f64], sorted: &[f64]) -> MetricSummary {
+    debug_assert_eq!(xs.len(), sorted.len());
+    let (mean, std) = mean_std(xs);
+    with_order_statistics(mean, std, sorted)
+}
+
+/// The mean and the standard deviation of [`summarize`], of the finite values `xs` in their
+/// original order (`None` for too few values).
+pub fn mean_std(xs: &[f64]) -> (Option<f64>, Option<f64>) {
     let n = xs.len();
+    if n == 0 {
+        return (None, None);
+    }
+    // Mean and variance in the original order (deterministic given the input order).
+    let mean = neumaier_sum(xs.iter().copied()) / n as f64;
+    let std = if n >= 2 {
+        let mut ss = 0.0;
+        let mut s = 0.0;
+        for &x in xs {
+            let d = x - mean;
+            ss += d * d;
+            s += d;
+        }
+        let var = ((ss - s * s / n as f64) / (n - 1) as f64).max(0.0);
+        Some(var.sqrt())
+    } else {
+        None
+    };
+    (Some(mean), std)
+}
+
+/// The summary of [`summarize`] from [`mean_std`]'s result and the values sorted ascending.
+pub fn with_order_statistics(mean: Option<f64>, std: Option<f64>, sorted: &[f64]) -> MetricSummary {
+    let n = sorted.len();
     if n == 0 {
         return MetricSummary {
             count: 0,
@@ -59,32 +102,16 @@ pub fn summarize(values: &[f64]) -> MetricSummary {
             max: None,
         };
     }
-    // Mean and variance in the original order (deterministic given the input order).
-    let mean = neumaier_sum(xs.iter().copied()) / n as f64;
-    let std = if n >= 2 {
-        let mut ss = 0.0;
-        let mut s = 0.0;
-        for &x in &xs {
-            let d = x - mean;
-            ss += d * d;
-            s += d;
-        }
-        let var = ((ss - s * s / n as f64) / (n - 1) as f64).max(0.0);
-        Some(var.sqrt())
-    } else {
-        None
-    };
-    xs.sort_unstable_by(f64::total_cmp);
     MetricSummary {
         count: n,
-        mean: Some(mean),
+        mean,
         std,
-        min: Some(xs[0]),
-        p50: Some(quantile_sorted(&xs, 0.50)),
-        p90: Some(quantile_sorted(&xs, 0.90)),
-        p95: Some(quantile_sorted(&xs, 0.95)),
-        p99: Some(quantile_sorted(&xs, 0.99)),
-        max: Some(xs[n - 1]),
+        min: Some(sorted[0]),
+        p50: Some(quantile_sorted(sorted, 0.50)),
+        p90: Some(quantile_sorted(sorted, 0.90)),
+        p95: Some(quantile_sorted(sorted, 0.95)),
+        p99: Some(quantile_sorted(sorted, 0.99)),
+        max: Some(sorted[n - 1]),
     }
 }
 
@@ -130,8 +157,7 @@ fn neumaier_sum(it: impl Iterator<Item = f64>) -> f64 {
 /// trials, two-sided at `confidence` (e.g. 0.95). With p̂ = passes/n and z = Φ⁻¹((1+c)/2):
 /// (p̂ + z²/2n ± z·√(p̂(1−p̂)/n + z²/4n²)) / (1 + z²/n). For `n == 0` it is `(0, 1)`.
 ///
-/// z is exactly [`Z_95`] for `confidence == 0.95`; other levels use Acklam's rational
-/// approximation of Φ⁻¹ (relative error below 1.2e-9).
+/// z is exactly [`Z_95`] for `confidence == 0.95`, else [`norm_quantile`] (AS 241).
 pub fn wilson_interval(passes: u64, n: u64, confidence: f64) -> (f64, f64) {
     assert!(passes <= n, "wilson_interval: passes {passes} > n {n}");
     assert!(
@@ -144,7 +170,7 @@ pub fn wilson_interval(passes: u64, n: u64, confidence: f64) -> (f64, f64) {
     let z = if confidence == 0.95 {
         Z_95
     } else {
-        normal_quantile(0.5 + confidence / 2.0)
+        norm_quantile(0.5 + confidence / 2.0)
     };
     let nf = n as f64;
     let p = passes as f64 / nf;
@@ -163,54 +189,6 @@ pub fn wilson_interval(passes: u64, n: u64, confidence: f64) -> (f64, f64) {
         (center + half).min(1.0)
     };
     (lo, hi)
-}
-
-/// Φ⁻¹(p) for p ∈ (0, 1), Acklam's algorithm.
-fn normal_quantile(p: f64) -> f64 {
-    const A: [f64; 6] = [
-        -3.969683028665376e1,
-        2.209460984245205e2,
-        -2.759285104469687e2,
-        1.383_577_518_672_69e2,
-        -3.066479806614716e1,
-        2.506628277459239,
-    ];
-    const B: [f64; 5] = [
-        -5.447609879822406e1,
-        1.615858368580409e2,
-        -1.556989798598866e2,
-        6.680131188771972e1,
-        -1.328068155288572e1,
-    ];
-    const C: [f64; 6] = [
-        -7.784894002430293e-3,
-        -3.223964580411365e-1,
-        -2.400758277161838,
-        -2.549732539343734,
-        4.374664141464968,
-        2.938163982698783,
-    ];
-    const D: [f64; 4] = [
-        7.784695709041462e-3,
-        3.224671290700398e-1,
-        2.445134137142996,
-        3.754408661907416,
-    ];
-    const P_LOW: f64 = 0.02425;
-    if p < P_LOW {
-        let q = (-2.0 * p.ln()).sqrt();
-        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
-            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
-    } else if p <= 1.0 - P_LOW {
-        let q = p - 0.5;
-        let r = q * q;
-        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
-            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
-    } else {
-        let q = (-2.0 * (1.0 - p).ln()).sqrt();
-        -(((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
-            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
-    }
 }
 
 #[cfg(test)]
@@ -322,8 +300,8 @@ mod tests {
 
     #[test]
     fn normal_quantile_matches_constant() {
-        assert!(close(normal_quantile(0.975), Z_95, 1e-8));
-        assert!(close(normal_quantile(0.995), 2.5758293035489, 1e-8));
-        assert!(close(normal_quantile(0.5), 0.0, 1e-15));
+        assert!(close(norm_quantile(0.975), Z_95, 1e-8));
+        assert!(close(norm_quantile(0.995), 2.5758293035489, 1e-8));
+        assert!(close(norm_quantile(0.5), 0.0, 1e-15));
     }
 }

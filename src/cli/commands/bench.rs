@@ -1,78 +1,14 @@
-//! `edfj-mc bench`: plant-steps per second of the closed loop on each backend.
+//! `edfj-mc bench`: plant-steps per second of the closed loop on each backend, measured by
+//! [`crate::bench::measure`], and whole campaigns timed by phase
+//! ([`crate::campaign::throughput`]: the `host` row, and the `campaign` row on the GPU).
 
-use crate::backend::cpu::CpuBackend;
-use crate::backend::{Backend, Precision};
+use crate::backend::{gpu, Precision};
+use crate::bench::{self, BenchRow};
+use crate::campaign::throughput::{self, CampaignRow};
 use crate::cli::args::{BackendKind, BenchArgs};
-use crate::cli::CliError;
+use crate::cli::error::CliError;
 use crate::model::params::RunParams;
 use crate::scenario::{load_file, load_str};
-use serde::Serialize;
-use std::time::Instant;
-
-/// One measurement.
-#[derive(Debug, Clone, Serialize)]
-pub struct BenchRow {
-    /// `cpu` or `gpu`.
-    pub backend: String,
-    /// `f32` or `f64`.
-    pub precision: String,
-    /// Plants integrated together.
-    pub plants: usize,
-    /// Steps per plant.
-    pub steps: usize,
-    /// CPU threads (or 0 for the GPU).
-    pub threads: usize,
-    /// Plants per SIMD vector on the CPU: 1 for the scalar path (0 for the GPU).
-    pub lanes: usize,
-    /// plants × steps / wall time.
-    pub plant_steps_per_s: f64,
-    /// Device, in words.
-    pub device: String,
-}
-
-/// Times `backend` on `plants` copies of `p` (best of `repeats`).
-pub fn measure(
-    backend: &dyn Backend,
-    p: &RunParams,
-    plants: usize,
-    threads: usize,
-    repeats: usize,
-) -> Result<BenchRow, CliError> {
-    let chunk = vec![p.clone(); plants];
-    let mut best = f64::INFINITY;
-    for _ in 0..repeats.max(1) {
-        let t = Instant::now();
-        let m = backend.run_chunk(&chunk)?;
-        best = best.min(t.elapsed().as_secs_f64());
-        if m.iter().any(|m| m.diverged) {
-            return Err(CliError::Failed(
-                "bench plant diverged; choose stable gains".into(),
-            ));
-        }
-    }
-    Ok(BenchRow {
-        backend: backend.name().into(),
-        precision: backend.precision().name().into(),
-        plants,
-        steps: p.simulation.n_steps(),
-        threads,
-        lanes: 1,
-        plant_steps_per_s: (plants * p.simulation.n_steps()) as f64 / best,
-        device: backend.device(),
-    })
-}
-
-/// [`measure`] on the CPU backend, with its threads and lanes in the row.
-pub fn measure_cpu(
-    backend: &CpuBackend,
-    p: &RunParams,
-    plants: usize,
-    repeats: usize,
-) -> Result<BenchRow, CliError> {
-    let mut row = measure(backend, p, plants, backend.threads(), repeats)?;
-    row.lanes = backend.lanes();
-    Ok(row)
-}
 
 /// Runs the command.
 pub fn run(a: BenchArgs) -> Result<(), CliError> {
@@ -83,119 +19,183 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
         Some(path) => load_file(path, &[])?,
         None => load_str(crate::scenario::PAPER_TOML, "built-in paper scenario", &[])?,
     };
-    // The horizon is the number of steps asked for.
-    let with_steps = |steps: usize| {
-        let mut p = scn.run.clone();
-        p.simulation.t_end = steps as f64 * p.simulation.dt;
-        p.simulation.t_settle = 0.0;
-        p
-    };
-    let p = with_steps(a.steps.unwrap_or(5000));
+    let p = bench::with_steps(&scn.run, a.steps.unwrap_or(bench::DEFAULT_STEPS));
     let mut rows = Vec::new();
+    let mut campaigns = Vec::new();
     if matches!(a.backend, BackendKind::Cpu | BackendKind::Auto) {
+        match a.campaign_plants.unwrap_or(100_000) {
+            0 => {}
+            n => campaigns.push(throughput::host_row(n)?),
+        }
         let cores = std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(1);
-        let counts = |per_thread: usize, threads: usize| {
-            if a.plants.is_empty() || threads == 1 {
-                vec![per_thread * threads]
-            } else {
-                a.plants.clone()
-            }
-        };
-        for precision in [Precision::F64, Precision::F32] {
-            // The scalar reference path, then (f64) the lane path: one core, then all.
-            let mut widths = vec![Some(1)];
-            if precision == Precision::F64 && a.cpu_lanes != Some(1) {
-                widths.push(a.cpu_lanes);
-            }
-            for lanes in widths {
-                for threads in [1, cores] {
-                    let b = super::cpu_with_lanes(precision, threads, lanes)?;
-                    let per_thread = match b.lanes() {
-                        1 if threads == 1 => 1,
-                        1 => 8,
-                        l => 2 * l,
-                    };
-                    for n in counts(per_thread, threads) {
-                        rows.push(measure_cpu(&b, &p, n, if threads == 1 { 3 } else { 2 })?);
-                    }
+        rows.extend(cpu_rows(&a, &p, cores)?);
+    }
+    if matches!(a.backend, BackendKind::Gpu | BackendKind::Auto) {
+        rows.extend(gpu_rows(&a, &scn.run, &p, &mut campaigns)?);
+    }
+    print_rows(&rows, &campaigns, a.json)
+}
+
+/// The CPU rows: in f64 the scalar reference path (`lanes` 1), then the lane path
+/// (`--cpu-lanes`, default the widest the processor runs; skipped with `--cpu-lanes 1`), and
+/// the scalar path in f32; each on one core, then on all `cores`. One core integrates one
+/// plant on the scalar path and two packs on the lane path; all cores integrate
+/// `--plants` (default 8 plants per core on the scalar path, two packs per core on the lane
+/// path).
+fn cpu_rows(a: &BenchArgs, p: &RunParams, cores: usize) -> Result<Vec<BenchRow>, CliError> {
+    let mut rows = Vec::new();
+    for precision in [Precision::F64, Precision::F32] {
+        let mut widths = vec![Some(1)];
+        if precision == Precision::F64 && a.cpu_lanes != Some(1) {
+            widths.push(a.cpu_lanes);
+        }
+        for lanes in widths {
+            for threads in [1, cores] {
+                let b = super::cpu_with_lanes(precision, threads, lanes)?;
+                let per_thread = match b.lanes() {
+                    1 if threads == 1 => 1,
+                    1 => 8,
+                    l => 2 * l,
+                };
+                let counts = if a.plants.is_empty() || threads == 1 {
+                    vec![per_thread * threads]
+                } else {
+                    a.plants.clone()
+                };
+                for n in counts {
+                    let mut row =
+                        bench::measure(&b, p, n, threads, if threads == 1 { 3 } else { 2 })?;
+                    row.lanes = Some(b.lanes());
+                    rows.push(row);
                 }
             }
         }
     }
-    if matches!(a.backend, BackendKind::Gpu | BackendKind::Auto) {
-        let gpu = match crate::backend::gpu::GpuBackend::new(a.adapter.as_deref()) {
-            // `auto` measures hardware GPUs only (the CPU rows already measure this machine),
-            // unless --adapter names the device.
+    Ok(rows)
+}
+
+/// The GPU rows: each mapping (`--gpu-lanes`; by default 1 and 16) at each plant count.
+/// `auto` measures hardware GPUs only (the CPU rows already measure this machine) unless
+/// `--adapter` names a CPU Vulkan device. The first
+/// mapping also times a whole campaign by phase (`--campaign-plants`, 0 for none) into
+/// `campaigns`.
+fn gpu_rows(
+    a: &BenchArgs,
+    base: &RunParams,
+    p: &RunParams,
+    campaigns: &mut Vec<CampaignRow>,
+) -> Result<Vec<BenchRow>, CliError> {
+    let mappings = match a.gpu_lanes {
+        Some(l) => {
+            gpu::check_lanes(l).map_err(|e| CliError::BadInput(e.to_string()))?;
+            vec![l]
+        }
+        None => vec![1, 16],
+    };
+    let mut rows = Vec::new();
+    for (i, lanes) in mappings.into_iter().enumerate() {
+        let gpu = match gpu::GpuBackend::with_lanes(a.adapter.as_deref(), Some(lanes)) {
             Ok(g)
                 if a.backend == BackendKind::Auto
                     && g.context().is_cpu()
                     && a.adapter.is_none() =>
             {
-                None
+                return Ok(rows)
             }
-            Ok(g) => Some(g),
-            Err(_) if a.backend == BackendKind::Auto => None,
+            Ok(g) => g,
+            Err(_) if a.backend == BackendKind::Auto => return Ok(rows),
             Err(e) => return Err(e.into()),
         };
-        if let Some(gpu) = gpu {
-            // A CPU Vulkan device runs the kernel some 10⁴ times slower than a GPU: keep its
-            // default bench short.
-            let cpu_device = gpu.context().is_cpu();
-            let p = match a.steps {
-                Some(s) => with_steps(s),
-                None if cpu_device => with_steps(24),
-                None => p.clone(),
-            };
-            let counts = if a.plants.is_empty() {
-                vec![1_000, 10_000, 100_000]
+        // A CPU Vulkan device: keep its default bench short.
+        let p = match a.steps {
+            None if gpu.context().is_cpu() => bench::with_steps(base, bench::CPU_VULKAN_STEPS),
+            _ => p.clone(),
+        };
+        let counts = if a.plants.is_empty() {
+            bench::GPU_PLANTS.to_vec()
+        } else {
+            a.plants.clone()
+        };
+        for n in counts {
+            let mut r = bench::measure(&gpu, &p, n, 0, 1)?;
+            let cap = gpu.chunk_capacity(gpu.config()).min(n.max(1));
+            r.lanes = Some(gpu.config().lanes);
+            r.steps_per_dispatch = Some(
+                gpu.config()
+                    .steps_per_dispatch(cap, p.simulation.n_steps() + 1),
+            );
+            r.first_dispatch_s = Some(r.warmup_s);
+            rows.push(r);
+        }
+        if i == 0 {
+            let default = if gpu.context().is_cpu() {
+                10_000
             } else {
-                a.plants.clone()
+                100_000
             };
-            for n in counts {
-                let r = crate::backend::gpu::bench(&gpu, &p, n)?;
-                if r.diverged > 0 {
-                    return Err(CliError::Failed(
-                        "bench plant diverged; choose stable gains".into(),
-                    ));
-                }
-                rows.push(BenchRow {
-                    backend: "gpu".into(),
-                    precision: "f32".into(),
-                    plants: n,
-                    steps: r.steps_per_plant,
-                    threads: 0,
-                    lanes: 0,
-                    plant_steps_per_s: r.plant_steps_per_s,
-                    device: r.device,
-                });
+            match a.campaign_plants.unwrap_or(default) {
+                0 => {}
+                n => campaigns.push(throughput::campaign_row(&gpu, n, p.simulation.n_steps())?),
             }
         }
     }
-    if a.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&rows).unwrap_or_default()
-        );
-    } else {
-        println!(
-            "{:<4} {:<4} {:>8} {:>7} {:>7} {:>5} {:>18}  device",
-            "back", "prec", "plants", "steps", "threads", "lanes", "plant-steps/s"
-        );
-        for r in &rows {
-            println!(
-                "{:<4} {:<4} {:>8} {:>7} {:>7} {:>5} {:>18.0}  {}",
-                r.backend,
-                r.precision,
-                r.plants,
-                r.steps,
-                r.threads,
-                r.lanes,
-                r.plant_steps_per_s,
-                r.device
-            );
+    Ok(rows)
+}
+
+fn print_rows(rows: &[BenchRow], campaigns: &[CampaignRow], json: bool) -> Result<(), CliError> {
+    if json {
+        let mut all: Vec<serde_json::Value> = Vec::new();
+        for r in rows {
+            all.push(serde_json::to_value(r).map_err(|e| CliError::Failed(e.to_string()))?);
         }
+        for r in campaigns {
+            all.push(serde_json::to_value(r).map_err(|e| CliError::Failed(e.to_string()))?);
+        }
+        let text = serde_json::to_string_pretty(&all)
+            .map_err(|e| CliError::Failed(format!("bench rows as JSON: {e}")))?;
+        println!("{text}");
+        return Ok(());
+    }
+    println!(
+        "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18} {:>5} {:>6} {:>8}  device",
+        "back", "prec", "plants", "steps", "threads", "plant-steps/s", "lanes", "spd", "first_s"
+    );
+    let opt = |v: Option<usize>| v.map_or("-".to_string(), |v| v.to_string());
+    for r in rows {
+        println!(
+            "{:<4} {:<4} {:>8} {:>7} {:>7} {:>18.0} {:>5} {:>6} {:>8}  {}",
+            r.backend,
+            r.precision,
+            r.plants,
+            r.steps,
+            r.threads,
+            r.plant_steps_per_s,
+            opt(r.lanes),
+            opt(r.steps_per_dispatch),
+            r.first_dispatch_s
+                .map_or("-".to_string(), |v| format!("{v:.1}")),
+            r.device
+        );
+    }
+    for r in campaigns {
+        println!(
+            "{} ({}): {} plants x {} steps: {:.0} plants/s, wall {:.2} s = validation {:.2} + pipeline {:.2} (busy: prepare {:.2}, integrate {:.2}, write {:.2}) + aggregation {:.2}; host {:.1} µs/plant",
+            r.kind,
+            r.backend,
+            r.plants,
+            r.steps,
+            r.plants_per_s,
+            r.wall_s,
+            r.validate_s,
+            r.pipeline_s,
+            r.prepare_s,
+            r.integrate_s,
+            r.write_s,
+            r.aggregate_s,
+            r.host_us_per_plant
+        );
     }
     Ok(())
 }

@@ -1,26 +1,59 @@
-//! One module per command, plus what they share: backend selection and manifests.
+//! One module per command, plus what they share: backend selection and the outputs of a
+//! traced run (`simulate`, `replay`).
 
 pub mod bench;
+pub mod margin;
 pub mod merge;
 pub mod replay;
 pub mod run;
 pub mod simulate;
 pub mod validate;
+pub mod worst;
 
 use super::args::{BackendArgs, BackendKind};
-use super::CliError;
 use crate::backend::cpu::CpuBackend;
 use crate::backend::{Backend, Precision};
+use crate::cli::error::{io_err, CliError};
+use crate::report::output::Staged;
+use crate::report::{figures, trajectory};
+use crate::sim::run::RunOutput;
+
+/// At most this many CPU threads per core (`--threads`).
+pub const THREADS_PER_CORE: usize = 4;
+
+/// Refuses a `--threads` above [`THREADS_PER_CORE`] × the cores this process may use.
+pub fn check_threads(threads: usize) -> Result<(), CliError> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if threads > THREADS_PER_CORE * cores {
+        return Err(CliError::BadInput(format!(
+            "--threads {threads}: at most {} on this machine ({THREADS_PER_CORE} per core, {cores} cores); 0 means one per core",
+            THREADS_PER_CORE * cores
+        )));
+    }
+    Ok(())
+}
 
 /// Builds the backend a command asked for. `auto` takes a hardware GPU when there is one
 /// and the CPU otherwise (a CPU Vulkan device such as lavapipe is never chosen by `auto`).
+/// `--threads` is bounded ([`check_threads`]); an `--adapter` that names no adapter is bad
+/// input.
 pub fn select_backend(a: &BackendArgs) -> Result<Box<dyn Backend>, CliError> {
-    let precision: Option<Precision> = a
-        .precision
-        .as_deref()
-        .map(str::parse)
-        .transpose()
-        .map_err(|e: String| CliError::BadInput(format!("--precision: {e}")))?;
+    check_threads(a.threads)?;
+    if let Some(l) = a.gpu_lanes {
+        crate::backend::gpu::check_lanes(l).map_err(|e| CliError::BadInput(e.to_string()))?;
+    }
+    select_backend_unchecked(a).map_err(|e| match e {
+        CliError::Backend(crate::backend::BackendError::NoAdapter(msg))
+            if a.adapter.is_some() && msg.starts_with("no adapter name contains") =>
+        {
+            CliError::BadInput(format!("--adapter: {msg}"))
+        }
+        e => e,
+    })
+}
+
+fn select_backend_unchecked(a: &BackendArgs) -> Result<Box<dyn Backend>, CliError> {
+    let precision: Option<Precision> = a.precision.map(Precision::from);
     match a.backend {
         BackendKind::Cpu => cpu_backend(precision.unwrap_or(Precision::F64), a),
         BackendKind::Gpu => {
@@ -30,13 +63,13 @@ pub fn select_backend(a: &BackendArgs) -> Result<Box<dyn Backend>, CliError> {
                         .into(),
                 ));
             }
-            gpu_backend(a.adapter.as_deref(), false)
+            gpu_backend(a.adapter.as_deref(), a.gpu_lanes, false)
                 .map_err(CliError::from)?
                 .ok_or_else(unreachable_none)
         }
         BackendKind::Auto => {
             if precision != Some(Precision::F64) {
-                if let Ok(Some(b)) = gpu_backend(a.adapter.as_deref(), true) {
+                if let Ok(Some(b)) = gpu_backend(a.adapter.as_deref(), a.gpu_lanes, true) {
                     return Ok(b);
                 }
             }
@@ -79,13 +112,39 @@ fn unreachable_none() -> CliError {
 /// Vulkan implementation such as lavapipe gives `Ok(None)`: the CPU backend is faster there.
 pub fn gpu_backend(
     adapter: Option<&str>,
+    lanes: Option<usize>,
     hardware_only: bool,
 ) -> Result<Option<Box<dyn Backend>>, crate::backend::BackendError> {
-    let b = crate::backend::gpu::GpuBackend::new(adapter)?;
+    let b = crate::backend::gpu::GpuBackend::with_lanes(adapter, lanes)?;
     if hardware_only && b.context().is_cpu() {
         return Ok(None);
     }
     Ok(Some(Box::new(b)))
 }
 
-pub use crate::campaign::engine::scenario_hash;
+/// Writes `trajectory.csv`, `metrics.json` and the paper's figures (titled `title`) of a
+/// traced run into `stage`.
+pub fn write_traced_run(
+    stage: &Staged,
+    out: &RunOutput,
+    backend: &dyn Backend,
+    device: &str,
+    title: &str,
+) -> Result<(), CliError> {
+    let path = stage.path("trajectory.csv");
+    trajectory::write_trajectory(&path, &out.trace).map_err(io_err(&path))?;
+    let path = stage.path("metrics.json");
+    trajectory::write_metrics(
+        &path,
+        &trajectory::MetricsFile {
+            metrics: &out.metrics,
+            backend: backend.name(),
+            precision: backend.precision().name(),
+            device,
+        },
+    )
+    .map_err(io_err(&path))?;
+    let dir = stage.path(".");
+    figures::write_figures(&dir, &out.trace, title).map_err(io_err(&dir))?;
+    Ok(())
+}

@@ -1,22 +1,19 @@
 //! `edfj-mc run`: a Monte Carlo campaign (or one shard of it).
 
 use super::select_backend;
-use crate::campaign::engine::{self, Campaign, RunOptions};
-use crate::campaign::shard::Shard;
+use crate::campaign::engine::{self, RunOptions};
+use crate::campaign::shard::{self, Shard, ShardSource};
+use crate::campaign::Campaign;
 use crate::cli::args::RunArgs;
-use crate::cli::CliError;
+use crate::cli::error::CliError;
 
-/// The shard from `--shard`, else from Slurm's array variables, else the whole campaign.
-pub fn resolve_shard(flag: Option<&str>) -> Result<Shard, CliError> {
-    if let Some(s) = flag {
-        return Shard::parse(s).map_err(|e| CliError::BadInput(format!("--shard {e}")));
-    }
-    let id = std::env::var("SLURM_ARRAY_TASK_ID").ok();
-    let count = std::env::var("SLURM_ARRAY_TASK_COUNT").ok();
-    match Shard::from_slurm(id.as_deref(), count.as_deref()) {
-        Some(r) => r.map_err(CliError::BadInput),
-        None => Ok(Shard::WHOLE),
-    }
+/// The shard from `--shard`, else from Slurm's array variables, else from a Kubernetes
+/// indexed Job's (see [`shard::resolve`]), else the whole campaign.
+pub fn resolve_shard(flag: Option<&str>) -> Result<(Shard, ShardSource), CliError> {
+    // A variable that is set but not Unicode reads as its lossy text (and so fails to parse)
+    // rather than as unset.
+    let env = |k: &str| std::env::var_os(k).map(|v| v.to_string_lossy().into_owned());
+    shard::resolve(flag, env).map_err(CliError::BadInput)
 }
 
 /// Runs the command.
@@ -36,19 +33,23 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
             "--force and --resume exclude each other".into(),
         ));
     }
-    let shard = resolve_shard(a.shard.as_deref())?;
+    let (shard, source) = resolve_shard(a.shard.as_deref())?;
     let campaign = Campaign::load(&a.scenario.scenario, &sets)?;
     let backend = select_backend(&a.backend)?;
     let n = campaign.plan.plants();
     let range = shard.range(n);
     eprintln!(
-        "campaign {}: {} plants ({} of {n}, shard {shard}), {} sampling, seed {}, on {} {} ({})",
+        "campaign {}: {} plants ({} of {n}, shard {shard}{}), {} sampling, seed {}, on {} {} ({})",
         campaign.name,
         range.len(),
         if range.len() == n {
             "all".to_string()
         } else {
             format!("plants {}..{}", range.start, range.end)
+        },
+        match source {
+            ShardSource::Slurm | ShardSource::Kubernetes => format!(" from {}", source.describe()),
+            ShardSource::Flag | ShardSource::Whole => String::new(),
         },
         campaign.plan.method().as_str(),
         campaign.plan.seed(),
@@ -78,6 +79,16 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
             report.chunks_computed,
             report.chunks_resumed
         );
+        let t = &report.timing;
+        println!(
+            "  time: validation {:.2} s; chunks {:.2} s (busy: prepare {:.2} s, integrate {:.2} s, write {:.2} s, overlapped); aggregation and publishing {:.2} s",
+            t.validate.as_secs_f64(),
+            t.wall.as_secs_f64(),
+            t.prepare.as_secs_f64(),
+            t.integrate.as_secs_f64(),
+            t.write.as_secs_f64(),
+            report.aggregate_s
+        );
     }
     print_headline(&report.aggregated);
     println!("wrote {}", report.out.display());
@@ -85,8 +96,12 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
 }
 
 /// Prints the pass rate and divergence count.
-pub fn print_headline(a: &crate::campaign::aggregate::Aggregated) {
+pub fn print_headline(a: &crate::report::summary::Headline) {
     println!("  diverged: {} of {}", a.diverged, a.plants);
+    if a.plants == 0 {
+        println!("  no plants in this output (an empty shard): no pass rate");
+        return;
+    }
     if let Some(s) = &a.spec {
         let keys: Vec<String> = s
             .thresholds
