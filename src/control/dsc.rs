@@ -158,19 +158,28 @@ pub const fn input_slot(kind: usize, k: usize) -> usize {
 /// Inputs of Ξ̂r: x_r = [x1, x2, x3].
 #[inline(always)]
 pub fn inputs_r<T: Real>(x: &[T; STATE_LEN]) -> [T; NR_IN] {
-    crate::real::array(|k| x[input_slot(0, k)])
+    crate::real::array(
+        #[inline(always)]
+        |k| x[input_slot(0, k)],
+    )
 }
 
 /// Inputs of Ξ̂a: x_a = [x1, x3, x4, x5] (x3, x4, x5 are contiguous in the state).
 #[inline(always)]
 pub fn inputs_a<T: Real>(x: &[T; STATE_LEN]) -> [T; NA_IN] {
-    crate::real::array(|k| x[input_slot(1, k)])
+    crate::real::array(
+        #[inline(always)]
+        |k| x[input_slot(1, k)],
+    )
 }
 
 /// Inputs of Ξ̂e: x_e = [x4, x5].
 #[inline(always)]
 pub fn inputs_e<T: Real>(x: &[T; STATE_LEN]) -> [T; NE_IN] {
-    crate::real::array(|k| x[input_slot(2, k)])
+    crate::real::array(
+        #[inline(always)]
+        |k| x[input_slot(2, k)],
+    )
 }
 
 impl<T: Real> ControllerCoeffs<T> {
@@ -243,24 +252,36 @@ impl<T: Real> ControllerCoeffs<T> {
         s1: &[T; 3],
         xi_r: &[T; 3],
     ) -> [T; 3] {
-        T::scope("dsc_v1", 0, || {
-            let qd = [x[OFF_QDOT], x[OFF_QDOT + 1], x[OFF_QDOT + 2]];
-            let m = self.arm.mass_matrix(tr);
-            let c = self.arm.coriolis(tr, &qd);
-            let g = self.arm.gravity(tr);
-            let inner: [T; 3] = crate::real::array(|i| {
-                -self.k[0] * s1[i] - xi_r[i] + rf.qdd[i] - self.lambda[i] * (qd[i] - rf.qd[i])
-            });
-            let mi = m.mul(&inner);
-            crate::real::array(|i| {
-                self.inv_km[i]
-                    * (self.km[i] * x[OFF_Q + i]
-                        + c[i]
-                        + g[i]
-                        + self.arm.friction[i] * qd[i]
-                        + mi[i])
-            })
-        })
+        T::scope(
+            "dsc_v1",
+            0,
+            #[inline(always)]
+            || {
+                let qd = [x[OFF_QDOT], x[OFF_QDOT + 1], x[OFF_QDOT + 2]];
+                let m = self.arm.mass_matrix(tr);
+                let c = self.arm.coriolis(tr, &qd);
+                let g = self.arm.gravity(tr);
+                let inner: [T; 3] = crate::real::array(
+                    #[inline(always)]
+                    |i| {
+                        -self.k[0] * s1[i] - xi_r[i] + rf.qdd[i]
+                            - self.lambda[i] * (qd[i] - rf.qd[i])
+                    },
+                );
+                let mi = m.mul(&inner);
+                crate::real::array(
+                    #[inline(always)]
+                    |i| {
+                        self.inv_km[i]
+                            * (self.km[i] * x[OFF_Q + i]
+                                + c[i]
+                                + g[i]
+                                + self.arm.friction[i] * qd[i]
+                                + mi[i])
+                    },
+                )
+            },
+        )
     }
 
     /// v3 of joint `i`, given s3, Ξ̂a and v̇2f.
@@ -275,13 +296,25 @@ impl<T: Real> ControllerCoeffs<T> {
     /// The surfaces s1, s3, s4 at state `x` and reference `rf`.
     #[inline(always)]
     pub fn surfaces(&self, x: &[T; STATE_LEN], rf: &RefSample<T>) -> Surfaces<T> {
-        T::scope("dsc_surfaces", 0, || Surfaces {
-            s1: crate::real::array(|i| {
-                x[OFF_QDOT + i] - rf.qd[i] + self.lambda[i] * (x[OFF_Q + i] - rf.q[i])
-            }),
-            s3: crate::real::array(|i| x[OFF_QMDOT + i] - x[OFF_V2F + i]),
-            s4: crate::real::array(|i| x[OFF_I + i] - x[OFF_V3F + i]),
-        })
+        T::scope(
+            "dsc_surfaces",
+            0,
+            #[inline(always)]
+            || Surfaces {
+                s1: crate::real::array(
+                    #[inline(always)]
+                    |i| x[OFF_QDOT + i] - rf.qd[i] + self.lambda[i] * (x[OFF_Q + i] - rf.q[i]),
+                ),
+                s3: crate::real::array(
+                    #[inline(always)]
+                    |i| x[OFF_QMDOT + i] - x[OFF_V2F + i],
+                ),
+                s4: crate::real::array(
+                    #[inline(always)]
+                    |i| x[OFF_I + i] - x[OFF_V3F + i],
+                ),
+            },
+        )
     }
 
     /// The adaptation gain λ and the σ of network `net` (see [`network`]).
@@ -358,38 +391,43 @@ impl<T: Real> ControllerCoeffs<T> {
         xi: &NetOuts<T>,
         dx: &mut [T; STATE_LEN],
     ) -> ControlOut<T> {
-        T::scope("dsc_finish", 0, || {
-            let mut out = ControlOut {
-                u: [T::zero(); 3],
-                xi_r: xi.xi_r,
-                xi_a: xi.xi_a,
-                xi_e: xi.xi_e,
-            };
-            let v1 = self.v1(tr, x, rf, &sf.s1, &xi.xi_r);
-            let mut v1f_dot = [T::zero(); 3];
-            let mut v2f_dot = [T::zero(); 3];
-            for i in 0..3 {
-                v1f_dot[i] = (v1[i] - x[OFF_V1F + i]) * self.inv_tau[0];
-                let s2 = x[OFF_QM + i] - x[OFF_V1F + i];
-                let v2 = -self.k[1] * s2 + v1f_dot[i];
-                v2f_dot[i] = (v2 - x[OFF_V2F + i]) * self.inv_tau[1];
-                dx[OFF_V1F + i] = v1f_dot[i];
-                dx[OFF_V2F + i] = v2f_dot[i];
-            }
-            for i in 0..3 {
-                let v3 = self.v3(i, x, sf.s3[i], xi.xi_a[i], v2f_dot[i]);
-                let v3f_dot = (v3 - x[OFF_V3F + i]) * self.inv_tau[2];
-                dx[OFF_V3F + i] = v3f_dot;
-                let s4 = sf.s4[i];
-                let g_hat = x[OFF_GHAT + i];
-                out.u[i] =
-                    -self.k[3] * s4 + self.r[i] * x[OFF_I + i] + self.ke[i] * x[OFF_QMDOT + i]
-                        - xi.xi_e[i]
-                        + g_hat * v3f_dot;
-                dx[OFF_GHAT + i] = self.gamma[3][i] * (-v3f_dot * s4 - self.sigma[3] * g_hat);
-            }
-            out
-        })
+        T::scope(
+            "dsc_finish",
+            0,
+            #[inline(always)]
+            || {
+                let mut out = ControlOut {
+                    u: [T::zero(); 3],
+                    xi_r: xi.xi_r,
+                    xi_a: xi.xi_a,
+                    xi_e: xi.xi_e,
+                };
+                let v1 = self.v1(tr, x, rf, &sf.s1, &xi.xi_r);
+                let mut v1f_dot = [T::zero(); 3];
+                let mut v2f_dot = [T::zero(); 3];
+                for i in 0..3 {
+                    v1f_dot[i] = (v1[i] - x[OFF_V1F + i]) * self.inv_tau[0];
+                    let s2 = x[OFF_QM + i] - x[OFF_V1F + i];
+                    let v2 = -self.k[1] * s2 + v1f_dot[i];
+                    v2f_dot[i] = (v2 - x[OFF_V2F + i]) * self.inv_tau[1];
+                    dx[OFF_V1F + i] = v1f_dot[i];
+                    dx[OFF_V2F + i] = v2f_dot[i];
+                }
+                for i in 0..3 {
+                    let v3 = self.v3(i, x, sf.s3[i], xi.xi_a[i], v2f_dot[i]);
+                    let v3f_dot = (v3 - x[OFF_V3F + i]) * self.inv_tau[2];
+                    dx[OFF_V3F + i] = v3f_dot;
+                    let s4 = sf.s4[i];
+                    let g_hat = x[OFF_GHAT + i];
+                    out.u[i] =
+                        -self.k[3] * s4 + self.r[i] * x[OFF_I + i] + self.ke[i] * x[OFF_QMDOT + i]
+                            - xi.xi_e[i]
+                            + g_hat * v3f_dot;
+                    dx[OFF_GHAT + i] = self.gamma[3][i] * (-v3f_dot * s4 - self.sigma[3] * g_hat);
+                }
+                out
+            },
+        )
     }
 
     /// Evaluates the controller at state `x`, memories `mu`, reference `rf`. Writes the
@@ -420,23 +458,33 @@ impl<T: Real> ControllerCoeffs<T> {
     ) -> Virtuals<T> {
         let xr = inputs_r(x);
         let s1 = self.surfaces(x, rf).s1;
-        let xi_r: [T; 3] = crate::real::array(|i| {
-            let ow = OFF_WR + i * NR_W;
-            srwnn::output::<T, NR_IN>(&x[ow..ow + NR_W], &mu[MEM_R + i * NR_IN..], &xr)
-        });
+        let xi_r: [T; 3] = crate::real::array(
+            #[inline(always)]
+            |i| {
+                let ow = OFF_WR + i * NR_W;
+                srwnn::output::<T, NR_IN>(&x[ow..ow + NR_W], &mu[MEM_R + i * NR_IN..], &xr)
+            },
+        );
         let v1 = self.v1(tr, x, rf, &s1, &xi_r);
         x[OFF_V1F..OFF_V1F + 3].copy_from_slice(&v1);
         // With v1f = v1, v̇1f = 0 and v2 = −k2 s2.
-        let v2: [T; 3] = crate::real::array(|i| -self.k[1] * (x[OFF_QM + i] - v1[i]));
+        let v2: [T; 3] = crate::real::array(
+            #[inline(always)]
+            |i| -self.k[1] * (x[OFF_QM + i] - v1[i]),
+        );
         x[OFF_V2F..OFF_V2F + 3].copy_from_slice(&v2);
         // With v2f = v2, v̇2f = 0.
         let xa = inputs_a(x);
-        let v3: [T; 3] = crate::real::array(|i| {
-            let ow = OFF_WA + i * NA_W;
-            let xi_a = srwnn::output::<T, NA_IN>(&x[ow..ow + NA_W], &mu[MEM_A + i * NA_IN..], &xa);
-            let s3 = x[OFF_QMDOT + i] - x[OFF_V2F + i];
-            self.v3(i, x, s3, xi_a, T::zero())
-        });
+        let v3: [T; 3] = crate::real::array(
+            #[inline(always)]
+            |i| {
+                let ow = OFF_WA + i * NA_W;
+                let xi_a =
+                    srwnn::output::<T, NA_IN>(&x[ow..ow + NA_W], &mu[MEM_A + i * NA_IN..], &xa);
+                let s3 = x[OFF_QMDOT + i] - x[OFF_V2F + i];
+                self.v3(i, x, s3, xi_a, T::zero())
+            },
+        );
         x[OFF_V3F..OFF_V3F + 3].copy_from_slice(&v3);
         Virtuals { v1, v2, v3 }
     }

@@ -35,28 +35,38 @@ pub struct SlotFwd<T> {
 /// One input slot: u = x + θμ, z = (u − m)/d (as a product with 1/d), φ(z), φ'(z), a·x.
 #[inline(always)]
 pub fn slot_forward<T: Real>(x: T, mu: T, a: T, m: T, d: T, theta: T) -> SlotFwd<T> {
-    T::scope("srwnn_slot_forward", 0, || {
-        let u = x + theta * mu;
-        let inv_d = T::one() / d;
-        let z = (u - m) * inv_d;
-        let e = (-T::c(0.5) * z * z).exp();
-        SlotFwd {
-            z,
-            inv_d,
-            phi: -z * e,
-            dphi: (z * z - T::one()) * e,
-            ax: a * x,
-        }
-    })
+    T::scope(
+        "srwnn_slot_forward",
+        0,
+        #[inline(always)]
+        || {
+            let u = x + theta * mu;
+            let inv_d = T::one() / d;
+            let z = (u - m) * inv_d;
+            let e = (-T::c(0.5) * z * z).exp();
+            SlotFwd {
+                z,
+                inv_d,
+                phi: -z * e,
+                dphi: (z * z - T::one()) * e,
+                ax: a * x,
+            }
+        },
+    )
 }
 
 /// Θ of one slot given P_k = Π_{l≠k} φ(z_l): [∂y/∂a_k, ∂y/∂m_k, ∂y/∂d_k, ∂y/∂θ_k].
 #[inline(always)]
 pub fn slot_theta<T: Real>(x: T, mu: T, f: &SlotFwd<T>, p: T, wout: T) -> [T; 4] {
-    T::scope("srwnn_slot_theta", 0, || {
-        let g = wout * p * f.dphi * f.inv_d;
-        [x, -g, -g * f.z, g * mu]
-    })
+    T::scope(
+        "srwnn_slot_theta",
+        0,
+        #[inline(always)]
+        || {
+            let g = wout * p * f.dphi * f.inv_d;
+            [x, -g, -g * f.z, g * mu]
+        },
+    )
 }
 
 /// The σ-modified adaptation law of one weight: Ẇ = λ (Θ s − σ W).
@@ -69,60 +79,91 @@ pub fn adapt<T: Real>(theta: T, s: T, lambda: T, sigma: T, w: T) -> T {
 /// the prefix products prefix[k] = Π_{l<k} φ_l that [`output_theta`] builds P_k from).
 #[inline(always)]
 pub fn combine<T: Real, const N: usize>(phi: &[T; N], ax: &[T; N], wout: T) -> (T, T, [T; N]) {
-    T::scope("srwnn_combine", N, || {
-        let mut prefix = [T::one(); N];
-        for k in 1..N {
-            prefix[k] = prefix[k - 1] * phi[k - 1];
-        }
-        let big_phi = prefix[N - 1] * phi[N - 1];
-        let mut lin = T::zero();
-        for a in ax {
-            lin += *a;
-        }
-        (wout * big_phi + lin, big_phi, prefix)
-    })
+    T::scope(
+        "srwnn_combine",
+        N,
+        #[inline(always)]
+        || {
+            let mut prefix = [T::one(); N];
+            for k in 1..N {
+                prefix[k] = prefix[k - 1] * phi[k - 1];
+            }
+            let big_phi = prefix[N - 1] * phi[N - 1];
+            let mut lin = T::zero();
+            for a in ax {
+                lin += *a;
+            }
+            (wout * big_phi + lin, big_phi, prefix)
+        },
+    )
 }
 
 /// φ(z_k) of one slot with z = (x + θμ − m)/d as a quotient: the memory after a step, and
 /// the factor of [`output`].
 #[inline(always)]
 pub fn slot_memory<T: Real>(x: T, mu: T, m: T, d: T, theta: T) -> T {
-    T::scope("srwnn_slot_memory", 0, || {
-        let u = x + theta * mu;
-        let z = (u - m) / d;
-        -z * (-T::c(0.5) * z * z).exp()
-    })
+    T::scope(
+        "srwnn_slot_memory",
+        0,
+        #[inline(always)]
+        || {
+            let u = x + theta * mu;
+            let z = (u - m) / d;
+            -z * (-T::c(0.5) * z * z).exp()
+        },
+    )
 }
 
 /// Output of one network.
 #[inline(always)]
 pub fn output<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N]) -> T {
-    T::scope("srwnn_output", N, || {
-        let mut phi_prod = T::one();
-        let mut lin = T::zero();
-        for k in 0..N {
-            phi_prod *= slot_memory(x[k], mu[k], w[w_m(N, k)], w[w_d(N, k)], w[w_theta(N, k)]);
-            lin += w[w_a(N, k)] * x[k];
-        }
-        w[w_out(N)] * phi_prod + lin
-    })
+    T::scope(
+        "srwnn_output",
+        N,
+        #[inline(always)]
+        || {
+            let mut phi_prod = T::one();
+            let mut lin = T::zero();
+            for k in 0..N {
+                phi_prod *= slot_memory(x[k], mu[k], w[w_m(N, k)], w[w_d(N, k)], w[w_theta(N, k)]);
+                lin += w[w_a(N, k)] * x[k];
+            }
+            w[w_out(N)] * phi_prod + lin
+        },
+    )
 }
 
 /// Output of one network and Θ = ∂y/∂W, written into `theta` (length 4N+1).
 #[inline(always)]
 pub fn output_theta<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N], theta: &mut [T]) -> T {
-    let f: [SlotFwd<T>; N] = std::array::from_fn(|k| {
-        slot_forward(
+    // A loop rather than `std::array::from_fn`, which may stay an out-of-line call compiled
+    // for the baseline instruction set inside a SIMD-compiled lane loop.
+    let zero = T::zero();
+    let mut f = [SlotFwd {
+        z: zero,
+        inv_d: zero,
+        phi: zero,
+        dphi: zero,
+        ax: zero,
+    }; N];
+    for (k, fk) in f.iter_mut().enumerate() {
+        *fk = slot_forward(
             x[k],
             mu[k],
             w[w_a(N, k)],
             w[w_m(N, k)],
             w[w_d(N, k)],
             w[w_theta(N, k)],
-        )
-    });
-    let phi: [T; N] = crate::real::array(|k| f[k].phi);
-    let ax: [T; N] = crate::real::array(|k| f[k].ax);
+        );
+    }
+    let phi: [T; N] = crate::real::array(
+        #[inline(always)]
+        |k| f[k].phi,
+    );
+    let ax: [T; N] = crate::real::array(
+        #[inline(always)]
+        |k| f[k].ax,
+    );
     let wout = w[w_out(N)];
     let (y, big_phi, prefix) = combine(&phi, &ax, wout);
     // P_k = prefix[k] · suffix[k+1], without division.
@@ -152,13 +193,18 @@ pub fn output_adapt<T: Real, const N: usize>(
     sigma: T,
     dw: &mut [T],
 ) -> T {
-    T::scope("srwnn_output_adapt", N, || {
-        let y = output_theta::<T, N>(w, mu, x, dw);
-        for (d, &wj) in dw.iter_mut().zip(w.iter()) {
-            *d = adapt(*d, s, lambda, sigma, wj);
-        }
-        y
-    })
+    T::scope(
+        "srwnn_output_adapt",
+        N,
+        #[inline(always)]
+        || {
+            let y = output_theta::<T, N>(w, mu, x, dw);
+            for (d, &wj) in dw.iter_mut().zip(w.iter()) {
+                *d = adapt(*d, s, lambda, sigma, wj);
+            }
+            y
+        },
+    )
 }
 
 /// The memory update after a step: μ_k ← φ(z_k) at the new state, with the old μ inside u_k.

@@ -43,21 +43,26 @@ impl<T: Real> ArmTrig<T> {
     /// Evaluates the functions of q once.
     #[inline(always)]
     pub fn new(q: &[T; 3]) -> Self {
-        T::scope("arm_trig", 0, || {
-            let q23 = q[1] + q[2];
-            let q12 = q[0] + q[1];
-            let q123 = q12 + q[2];
-            Self {
-                c2: q[1].cos(),
-                c3: q[2].cos(),
-                c23: q23.cos(),
-                s2: q[1].sin(),
-                s3: q[2].sin(),
-                s23: q23.sin(),
-                ca: [q[0].cos(), q12.cos(), q123.cos()],
-                sa: [q[0].sin(), q12.sin(), q123.sin()],
-            }
-        })
+        T::scope(
+            "arm_trig",
+            0,
+            #[inline(always)]
+            || {
+                let q23 = q[1] + q[2];
+                let q12 = q[0] + q[1];
+                let q123 = q12 + q[2];
+                Self {
+                    c2: q[1].cos(),
+                    c3: q[2].cos(),
+                    c23: q23.cos(),
+                    s2: q[1].sin(),
+                    s3: q[2].sin(),
+                    s23: q23.sin(),
+                    ca: [q[0].cos(), q12.cos(), q123.cos()],
+                    sa: [q[0].sin(), q12.sin(), q123.sin()],
+                }
+            },
+        )
     }
 }
 
@@ -108,25 +113,30 @@ impl<T: Real> ArmCoeffs<T> {
     /// Inertia matrix M(q) (kg m²), symmetric.
     #[inline(always)]
     pub fn mass_matrix(&self, tr: &ArmTrig<T>) -> Sym3<T> {
-        T::scope("mass_matrix", 0, || {
-            let [d1, d2, d3, d4, d5, d6] = self.d;
-            let two = T::c(2.0);
-            let m33 = two * d3;
-            let m23 = m33 + d6 * tr.c3;
-            let m22 = two * (d2 + d3) + two * d6 * tr.c3;
-            let m13 = m33 + d5 * tr.c23 + d6 * tr.c3;
-            let m12 = two * (d2 + d3) + d4 * tr.c2 + d5 * tr.c23 + two * d6 * tr.c3;
-            let m11 =
-                two * (d1 + d2 + d3) + two * d4 * tr.c2 + two * d5 * tr.c23 + two * d6 * tr.c3;
-            Sym3 {
-                a11: m11,
-                a12: m12,
-                a13: m13,
-                a22: m22,
-                a23: m23,
-                a33: m33,
-            }
-        })
+        T::scope(
+            "mass_matrix",
+            0,
+            #[inline(always)]
+            || {
+                let [d1, d2, d3, d4, d5, d6] = self.d;
+                let two = T::c(2.0);
+                let m33 = two * d3;
+                let m23 = m33 + d6 * tr.c3;
+                let m22 = two * (d2 + d3) + two * d6 * tr.c3;
+                let m13 = m33 + d5 * tr.c23 + d6 * tr.c3;
+                let m12 = two * (d2 + d3) + d4 * tr.c2 + d5 * tr.c23 + two * d6 * tr.c3;
+                let m11 =
+                    two * (d1 + d2 + d3) + two * d4 * tr.c2 + two * d5 * tr.c23 + two * d6 * tr.c3;
+                Sym3 {
+                    a11: m11,
+                    a12: m12,
+                    a13: m13,
+                    a22: m22,
+                    a23: m23,
+                    a33: m33,
+                }
+            },
+        )
     }
 
     /// ∂M/∂q2 and ∂M/∂q3 (M does not depend on q1), as the six upper entries
@@ -147,36 +157,46 @@ impl<T: Real> ArmCoeffs<T> {
     /// Coriolis/centrifugal vector C(q,q̇)q̇ = Ṁq̇ − ½[q̇ᵀ(∂M/∂q_k)q̇]_k (N m).
     #[inline(always)]
     pub fn coriolis(&self, tr: &ArmTrig<T>, qd: &[T; 3]) -> [T; 3] {
-        T::scope("coriolis", 0, || {
-            let (p2, p3) = self.mass_partials(tr);
-            let a2 = sym_mul(&p2, qd);
-            let a3 = sym_mul(&p3, qd);
-            // Ṁq̇ = (∂M/∂q2 q̇2 + ∂M/∂q3 q̇3) q̇
-            let mdot_qd = [
-                a2[0] * qd[1] + a3[0] * qd[2],
-                a2[1] * qd[1] + a3[1] * qd[2],
-                a2[2] * qd[1] + a3[2] * qd[2],
-            ];
-            let half = T::c(0.5);
-            let quad2 = qd[0] * a2[0] + qd[1] * a2[1] + qd[2] * a2[2];
-            let quad3 = qd[0] * a3[0] + qd[1] * a3[1] + qd[2] * a3[2];
-            [
-                mdot_qd[0],
-                mdot_qd[1] - half * quad2,
-                mdot_qd[2] - half * quad3,
-            ]
-        })
+        T::scope(
+            "coriolis",
+            0,
+            #[inline(always)]
+            || {
+                let (p2, p3) = self.mass_partials(tr);
+                let a2 = sym_mul(&p2, qd);
+                let a3 = sym_mul(&p3, qd);
+                // Ṁq̇ = (∂M/∂q2 q̇2 + ∂M/∂q3 q̇3) q̇
+                let mdot_qd = [
+                    a2[0] * qd[1] + a3[0] * qd[2],
+                    a2[1] * qd[1] + a3[1] * qd[2],
+                    a2[2] * qd[1] + a3[2] * qd[2],
+                ];
+                let half = T::c(0.5);
+                let quad2 = qd[0] * a2[0] + qd[1] * a2[1] + qd[2] * a2[2];
+                let quad3 = qd[0] * a3[0] + qd[1] * a3[1] + qd[2] * a3[2];
+                [
+                    mdot_qd[0],
+                    mdot_qd[1] - half * quad2,
+                    mdot_qd[2] - half * quad3,
+                ]
+            },
+        )
     }
 
     /// Gravity vector G(q) (N m).
     #[inline(always)]
     pub fn gravity(&self, tr: &ArmTrig<T>) -> [T; 3] {
-        T::scope("gravity", 0, || {
-            let g3 = self.gc[2] * tr.ca[2];
-            let g2 = self.gc[1] * tr.ca[1] + g3;
-            let g1 = self.gc[0] * tr.ca[0] + g2;
-            [g1, g2, g3]
-        })
+        T::scope(
+            "gravity",
+            0,
+            #[inline(always)]
+            || {
+                let g3 = self.gc[2] * tr.ca[2];
+                let g2 = self.gc[1] * tr.ca[1] + g3;
+                let g1 = self.gc[0] * tr.ca[0] + g2;
+                [g1, g2, g3]
+            },
+        )
     }
 
     /// Potential energy V(q) with G = ∂V/∂q (J).
@@ -249,32 +269,37 @@ impl<T: Real> Sym3<T> {
     /// [`Real::invalid`], which the integrator reports as divergence.
     #[inline(always)]
     pub fn cholesky_solve(&self, b: &[T; 3]) -> [T; 3] {
-        T::scope("cholesky_solve", 0, || {
-            let zero = T::zero();
-            let l11 = self.a11.sqrt();
-            let l21 = self.a12 / l11;
-            let l31 = self.a13 / l11;
-            let a22 = self.a22 + (-l21) * l21;
-            let a32 = self.a23 + (-l21) * l31;
-            let l22 = a22.sqrt();
-            let l32 = a32 / l22;
-            let a33 = (self.a33 + (-l31) * l31) + (-l32) * l32;
-            let l33 = a33.sqrt();
-            // L y = b
-            let y1 = b[0] / l11;
-            let y2 = (b[1] - l21 * y1) / l22;
-            let y3 = ((b[2] - l31 * y1) - l32 * y2) / l33;
-            // Lᵀ x = y
-            let x3 = y3 / l33;
-            let x2 = (y2 - l32 * x3) / l22;
-            let x1 = (y1 - (l21 * x2 + l31 * x3)) / l11;
-            let ok = self.a11.gt(zero) & a22.gt(zero) & a33.gt(zero);
-            let bad = T::invalid();
-            [
-                T::select(ok, x1, bad),
-                T::select(ok, x2, bad),
-                T::select(ok, x3, bad),
-            ]
-        })
+        T::scope(
+            "cholesky_solve",
+            0,
+            #[inline(always)]
+            || {
+                let zero = T::zero();
+                let l11 = self.a11.sqrt();
+                let l21 = self.a12 / l11;
+                let l31 = self.a13 / l11;
+                let a22 = self.a22 + (-l21) * l21;
+                let a32 = self.a23 + (-l21) * l31;
+                let l22 = a22.sqrt();
+                let l32 = a32 / l22;
+                let a33 = (self.a33 + (-l31) * l31) + (-l32) * l32;
+                let l33 = a33.sqrt();
+                // L y = b
+                let y1 = b[0] / l11;
+                let y2 = (b[1] - l21 * y1) / l22;
+                let y3 = ((b[2] - l31 * y1) - l32 * y2) / l33;
+                // Lᵀ x = y
+                let x3 = y3 / l33;
+                let x2 = (y2 - l32 * x3) / l22;
+                let x1 = (y1 - (l21 * x2 + l31 * x3)) / l11;
+                let ok = self.a11.gt(zero) & a22.gt(zero) & a33.gt(zero);
+                let bad = T::invalid();
+                [
+                    T::select(ok, x1, bad),
+                    T::select(ok, x2, bad),
+                    T::select(ok, x3, bad),
+                ]
+            },
+        )
     }
 }

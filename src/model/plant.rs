@@ -87,31 +87,40 @@ impl<T: Real> PlantCoeffs<T> {
         dist: &DistSample<T>,
         dx: &mut [T; STATE_LEN],
     ) {
-        T::scope("plant_derivatives", 0, || {
-            let q = [x[OFF_Q], x[OFF_Q + 1], x[OFF_Q + 2]];
-            let qd = [x[OFF_QDOT], x[OFF_QDOT + 1], x[OFF_QDOT + 2]];
-            let m = self.arm.mass_matrix(tr);
-            let c = self.arm.coriolis(tr, &qd);
-            let g = self.arm.gravity(tr);
-            let mut rhs = [T::zero(); 3];
-            for i in 0..3 {
-                let defl = x[OFF_QM + i] - q[i];
-                rhs[i] = self.km[i] * defl - c[i] - g[i] - self.arm.friction[i] * qd[i] - dist.r[i];
-            }
-            let qdd = m.cholesky_solve(&rhs);
-            for i in 0..3 {
-                let defl = x[OFF_QM + i] - q[i];
-                dx[OFF_Q + i] = qd[i];
-                dx[OFF_QDOT + i] = qdd[i];
-                dx[OFF_QM + i] = x[OFF_QMDOT + i];
-                dx[OFF_QMDOT + i] = self.inv_j[i]
-                    * (self.h[i] * x[OFF_I + i]
-                        - self.b[i] * x[OFF_QMDOT + i]
-                        - self.km[i] * defl
-                        - dist.a[i]);
-                dx[OFF_I + i] = self.inv_l[i]
-                    * (u[i] - self.r[i] * x[OFF_I + i] - self.ke[i] * x[OFF_QMDOT + i] - dist.e[i]);
-            }
-        })
+        T::scope(
+            "plant_derivatives",
+            0,
+            #[inline(always)]
+            || {
+                let q = [x[OFF_Q], x[OFF_Q + 1], x[OFF_Q + 2]];
+                let qd = [x[OFF_QDOT], x[OFF_QDOT + 1], x[OFF_QDOT + 2]];
+                let m = self.arm.mass_matrix(tr);
+                let c = self.arm.coriolis(tr, &qd);
+                let g = self.arm.gravity(tr);
+                let mut rhs = [T::zero(); 3];
+                for i in 0..3 {
+                    let defl = x[OFF_QM + i] - q[i];
+                    rhs[i] =
+                        self.km[i] * defl - c[i] - g[i] - self.arm.friction[i] * qd[i] - dist.r[i];
+                }
+                let qdd = m.cholesky_solve(&rhs);
+                for i in 0..3 {
+                    let defl = x[OFF_QM + i] - q[i];
+                    dx[OFF_Q + i] = qd[i];
+                    dx[OFF_QDOT + i] = qdd[i];
+                    dx[OFF_QM + i] = x[OFF_QMDOT + i];
+                    dx[OFF_QMDOT + i] = self.inv_j[i]
+                        * (self.h[i] * x[OFF_I + i]
+                            - self.b[i] * x[OFF_QMDOT + i]
+                            - self.km[i] * defl
+                            - dist.a[i]);
+                    dx[OFF_I + i] = self.inv_l[i]
+                        * (u[i]
+                            - self.r[i] * x[OFF_I + i]
+                            - self.ke[i] * x[OFF_QMDOT + i]
+                            - dist.e[i]);
+                }
+            },
+        )
     }
 }

@@ -56,23 +56,28 @@ impl<T: Real> Reference<T> {
     /// Evaluates the reference and its analytic derivatives.
     #[inline(always)]
     pub fn at(&self, t: T) -> RefSample<T> {
-        T::scope("reference_at", 0, || {
-            let mut s = RefSample {
-                q: [T::zero(); 3],
-                qd: [T::zero(); 3],
-                qdd: [T::zero(); 3],
-            };
-            for i in 0..3 {
-                let arg = self.omega[i] * t + self.phase[i];
-                let (sn, cs) = (arg.sin(), arg.cos());
-                let a = self.amplitude[i];
-                let w = self.omega[i];
-                s.q[i] = a * cs;
-                s.qd[i] = -a * w * sn;
-                s.qdd[i] = -a * w * w * cs;
-            }
-            s
-        })
+        T::scope(
+            "reference_at",
+            0,
+            #[inline(always)]
+            || {
+                let mut s = RefSample {
+                    q: [T::zero(); 3],
+                    qd: [T::zero(); 3],
+                    qdd: [T::zero(); 3],
+                };
+                for i in 0..3 {
+                    let arg = self.omega[i] * t + self.phase[i];
+                    let (sn, cs) = (arg.sin(), arg.cos());
+                    let a = self.amplitude[i];
+                    let w = self.omega[i];
+                    s.q[i] = a * cs;
+                    s.qd[i] = -a * w * sn;
+                    s.qdd[i] = -a * w * w * cs;
+                }
+                s
+            },
+        )
     }
 }
 
@@ -145,23 +150,28 @@ impl<T: Real> DisturbanceWindow<T> {
 /// Sum of all windows at time `t` (open windows: t_on < t < t_off).
 #[inline(always)]
 pub fn disturbance_at<T: Real>(windows: &[DisturbanceWindow<T>], t: T) -> DistSample<T> {
-    T::scope("disturbance_at", 0, || {
-        let mut s = DistSample {
-            r: [T::zero(); 3],
-            a: [T::zero(); 3],
-            e: [T::zero(); 3],
-        };
-        for w in windows {
-            let on = t.gt(w.t_on) & t.lt(w.t_off);
-            if T::any(on) {
-                for i in 0..3 {
-                    let v = w.bias[i] + w.amplitude[i] * (w.omega[i] * t + w.phase[i]).sin();
-                    s.r[i] = T::select(on, s.r[i] + w.target[0] * v, s.r[i]);
-                    s.a[i] = T::select(on, s.a[i] + w.target[1] * v, s.a[i]);
-                    s.e[i] = T::select(on, s.e[i] + w.target[2] * v, s.e[i]);
+    T::scope(
+        "disturbance_at",
+        0,
+        #[inline(always)]
+        || {
+            let mut s = DistSample {
+                r: [T::zero(); 3],
+                a: [T::zero(); 3],
+                e: [T::zero(); 3],
+            };
+            for w in windows {
+                let on = t.gt(w.t_on) & t.lt(w.t_off);
+                if T::any(on) {
+                    for i in 0..3 {
+                        let v = w.bias[i] + w.amplitude[i] * (w.omega[i] * t + w.phase[i]).sin();
+                        s.r[i] = T::select(on, s.r[i] + w.target[0] * v, s.r[i]);
+                        s.a[i] = T::select(on, s.a[i] + w.target[1] * v, s.a[i]);
+                        s.e[i] = T::select(on, s.e[i] + w.target[2] * v, s.e[i]);
+                    }
                 }
             }
-        }
-        s
-    })
+            s
+        },
+    )
 }

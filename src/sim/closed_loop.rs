@@ -153,19 +153,24 @@ impl<T: Real> ClosedLoop<T> {
     /// trigonometric functions of q and the surfaces (none depends on a network weight).
     #[inline(always)]
     pub fn rhs_pre(&self, t: T, x: &[T; STATE_LEN]) -> RhsPre<T> {
-        T::scope("rhs_pre", 0, || {
-            let reference = self.reference.at(t);
-            let dist = disturbance_at(&self.disturbances, t);
-            let q = [x[OFF_Q], x[OFF_Q + 1], x[OFF_Q + 2]];
-            let trig = ArmTrig::new(&q);
-            let surfaces = self.ctrl.surfaces(x, &reference);
-            RhsPre {
-                reference,
-                dist,
-                trig,
-                surfaces,
-            }
-        })
+        T::scope(
+            "rhs_pre",
+            0,
+            #[inline(always)]
+            || {
+                let reference = self.reference.at(t);
+                let dist = disturbance_at(&self.disturbances, t);
+                let q = [x[OFF_Q], x[OFF_Q + 1], x[OFF_Q + 2]];
+                let trig = ArmTrig::new(&q);
+                let surfaces = self.ctrl.surfaces(x, &reference);
+                RhsPre {
+                    reference,
+                    dist,
+                    trig,
+                    surfaces,
+                }
+            },
+        )
     }
 
     /// The part of [`ClosedLoop::rhs`] after the networks: the rest of the controller and
