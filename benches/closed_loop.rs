@@ -1,5 +1,6 @@
 //! `cargo bench`: plant-steps per second of the CPU closed loop (paper scenario, 5000 steps),
-//! one plant on one core and a batch on every core, in f64 and f32, measured by
+//! on one core and on every core, for the scalar reference path (`lanes=1`, f64 and f32) and
+//! the f64 SIMD lane path (`lanes=8` with AVX-512, else 4), measured by
 //! [`edfj_mc::bench::measure`] — the same measurement as `edfj-mc bench` (which also
 //! measures the GPU backend).
 
@@ -14,13 +15,25 @@ fn main() {
     let cores = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1);
-    for precision in [Precision::F64, Precision::F32] {
-        for (threads, plants) in [(1, 1), (cores, 8 * cores)] {
-            let b = CpuBackend::new(precision, threads).expect("thread pool");
+    // (precision, lanes): None is the default width of the lane path.
+    for (precision, lanes) in [
+        (Precision::F64, Some(1)),
+        (Precision::F64, None),
+        (Precision::F32, Some(1)),
+    ] {
+        for threads in [1, cores] {
+            let b = CpuBackend::with_lanes(precision, threads, lanes).expect("thread pool");
+            // One plant per core on the scalar path, two full packs per core on the lanes.
+            let plants = match b.lanes() {
+                1 if threads == 1 => 1,
+                1 => 8 * threads,
+                l => 2 * l * threads,
+            };
             let row = measure(&b, &p, plants, threads, 3).expect("bench run");
             println!(
-                "cpu {} threads={threads} plants={plants}: {:.0} plant-steps/s",
+                "cpu {} lanes={} threads={threads} plants={plants}: {:.0} plant-steps/s",
                 precision.name(),
+                b.lanes(),
                 row.plant_steps_per_s
             );
         }

@@ -109,3 +109,70 @@ fn diverging_plants_are_bit_identical() {
         "expected a mix of diverging and stable plants, got {n_div} of 40 diverged"
     );
 }
+
+/// `edfj-mc run` of 29 plants of paper-mc (not a multiple of any lane width, so the last
+/// pack of every chunk is padded) into `out`, on the CPU with `extra` flags.
+fn run_campaign(out: &Path, extra: &[&str]) -> Vec<u8> {
+    let mut args = vec![
+        "run",
+        "scenarios/paper-mc.toml",
+        "--out",
+        out.to_str().unwrap(),
+        "--plants",
+        "29",
+        "--set",
+        "simulation.t_end=0.05",
+        "--set",
+        "simulation.t_settle=0.02",
+        "--backend",
+        "cpu",
+    ];
+    args.extend_from_slice(extra);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_edfj-mc"))
+        .args(&args)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "edfj-mc {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    std::fs::read(out.join("plants.csv")).unwrap()
+}
+
+#[test]
+fn lane_path_campaign_is_invariant_and_equals_the_scalar_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |name: &str| dir.path().join(name);
+    // The default CPU path is the lane path; --cpu-lanes 1 the scalar reference.
+    let one = run_campaign(&d("one"), &["--threads", "1", "--chunk", "5"]);
+    let two = run_campaign(&d("two"), &["--threads", "2", "--chunk", "13"]);
+    assert!(
+        one == two,
+        "lane path: 1 thread/chunk 5 vs 2 threads/chunk 13"
+    );
+    let scalar = run_campaign(&d("scalar"), &["--cpu-lanes", "1"]);
+    assert!(one == scalar, "lane path vs scalar path (--cpu-lanes 1)");
+    let four = run_campaign(&d("four"), &["--cpu-lanes", "4", "--threads", "2"]);
+    assert!(one == four, "8 (or default) lanes vs 4 lanes");
+
+    let shards: Vec<_> = (0..3).map(|s| d(&format!("shard{s}"))).collect();
+    for (s, p) in shards.iter().enumerate() {
+        run_campaign(p, &["--shard", &format!("{s}/3"), "--chunk", "3"]);
+    }
+    let merged = d("merged");
+    let mut args = vec!["merge".to_string()];
+    args.extend(shards.iter().map(|p| p.display().to_string()));
+    args.extend(["--out".into(), merged.display().to_string()]);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_edfj-mc"))
+        .args(&args)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "merge: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let merged = std::fs::read(merged.join("plants.csv")).unwrap();
+    assert!(one == merged, "lane path: 3 shards merged vs one run");
+}

@@ -178,9 +178,15 @@ pub fn simulate_loop_portable<T: Scalar>(
         let t = T::from_index(n) * h;
         {
             let mu_ref = &mu;
-            let mut f = |ts: T, xs: &[T; STATE_LEN], dxs: &mut [T; STATE_LEN]| {
-                cl.rhs(ts, xs, mu_ref, dxs);
-            };
+            // Always inlined (an attribute a closure takes in argument position only):
+            // otherwise it stays an out-of-line call compiled for the baseline instruction
+            // set even inside `simulate_loop_avx2`.
+            let mut f = std::convert::identity(
+                #[inline(always)]
+                |ts: T, xs: &[T; STATE_LEN], dxs: &mut [T; STATE_LEN]| {
+                    cl.rhs(ts, xs, mu_ref, dxs);
+                },
+            );
             scratch.step(&mut f, t, h, &mut x, &k1);
         }
         cl.update_memory(&x, &mut mu);
