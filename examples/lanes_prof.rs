@@ -1,3 +1,9 @@
+//! Throughput per CPU-second of the scalar f64 path and of each lane configuration this
+//! processor runs, on one thread (paper scenario): `cargo run --release --example lanes_prof
+//! [STEPS] [REPEATS] [FILTER]`, e.g. `2000 5 AVX-512`. CPU time (CLOCK_PROCESS_CPUTIME_ID)
+//! rather than wall time, so that it stays meaningful on a shared machine; also the target
+//! for `perf record`.
+
 use edfj_mc::scenario::{load_str, PAPER_TOML};
 use edfj_mc::sim::lanes::{simulate_lanes, Isa, LaneConfig};
 #[repr(C)]

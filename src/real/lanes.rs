@@ -19,7 +19,8 @@
 //! comparisons, blends) and exp/sin/cos are the shared [`super::kernels`], so lane j of a
 //! result is bit-identical to the `f64` computation on lane j of the arguments.
 //!
-//! Safety: the intrinsics of [`avx512`] and [`avx2`] need their instruction sets at run time.
+//! Safety: the intrinsics of [`avx512`] and [`avx2`] need their instruction sets at run time;
+//! both modules are private to the crate for that reason.
 //! Values of those types are only operated on inside the lane loop of `crate::sim::lanes`,
 //! which creates them only after [`Isa::available`] has confirmed the instruction set;
 //! constructing a value ([`Real::c`](super::Real::c), [`Lanes::set_lane`]) uses no intrinsic.
@@ -51,7 +52,7 @@ pub mod portable {
 
 /// Four lanes kept in an AVX register type, computed with AVX2.
 #[cfg(target_arch = "x86_64")]
-pub mod avx2 {
+pub(crate) mod avx2 {
     lane_type!(
         F64x4,
         M4,
@@ -72,7 +73,7 @@ pub mod avx2 {
 
 /// Eight lanes kept in an AVX-512 register type, computed with AVX-512.
 #[cfg(target_arch = "x86_64")]
-pub mod avx512 {
+pub(crate) mod avx512 {
     lane_type!(
         F64x8,
         M8,

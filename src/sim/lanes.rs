@@ -176,8 +176,8 @@ macro_rules! portable_dispatch {
 portable_dispatch!(portable::F64x4);
 portable_dispatch!(portable::F64x8);
 
-// SAFETY (both impls): values of these types exist only in a `Worker` built by `run_worker`
-// for a `LaneConfig`, which holds an instruction set only if the processor has it.
+// SAFETY (both impls): values of these types exist only in a `Worker` built by `run_worker`,
+// which picks them only after `Isa::available` has confirmed the instruction set.
 #[cfg(target_arch = "x86_64")]
 impl Dispatch for crate::real::lanes::avx2::F64x4 {
     fn top(pk: &mut Pack<Self>) -> Sampled<Self> {
@@ -425,7 +425,14 @@ pub fn run_worker(
     next: &AtomicUsize,
     done: &mut dyn FnMut(usize, RunOutput),
 ) {
-    match (cfg.lanes, cfg.isa) {
+    // A configuration built by hand (its fields are public) may name an instruction set
+    // this processor lacks: run the portable code then, never the intrinsics.
+    let isa = if cfg.isa.available() {
+        cfg.isa
+    } else {
+        Isa::Portable
+    };
+    match (cfg.lanes, isa) {
         #[cfg(target_arch = "x86_64")]
         (8, Isa::Avx512) => run_worker_on::<crate::real::lanes::avx512::F64x8>(plants, next, done),
         #[cfg(target_arch = "x86_64")]
