@@ -37,7 +37,8 @@ pub struct BenchRow {
     pub plant_steps_per_s: f64,
     /// Device, in words.
     pub device: String,
-    /// GPU: invocations per plant (the mapping, `--gpu-lanes`).
+    /// GPU: invocations per plant (the mapping, `--gpu-lanes`); CPU: plants per SIMD vector
+    /// (`--cpu-lanes`, 1 for the scalar path).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lanes: Option<usize>,
     /// GPU: samples one dispatch advances a plant by.

@@ -381,8 +381,11 @@ fn array_and_merge_give_the_unsharded_bytes() {
         assert_eq!(m["shard"]["index"], s, "task {s} ran shard {s}");
         assert_eq!(m["shard"]["count"], SHARDS);
         assert_eq!(
-            m["device"].as_str().map(|d| d.contains("(1 threads)")),
-            Some(true)
+            // "(1 threads)" on the scalar path, "(1 threads, 8 f64 lanes, AVX-512)" on lanes.
+            m["device"].as_str().map(|d| d.contains("(1 threads")),
+            Some(true),
+            "task {s}: {}",
+            m["device"]
         );
         let log = std::fs::read_to_string(root.join(format!("logs/edfj-mc-{array}_{s}.log")));
         assert!(log.unwrap().contains("from SLURM_ARRAY_TASK_ID"));
