@@ -7,11 +7,18 @@
 //! - a symbolic scalar that records the operations, from which the WGSL step code is
 //!   generated (the GPU backend).
 //!
+//! For `f64`, exp, sin and cos are the project's own [`kernels`] (within 1 ulp), written once
+//! for one plant and for vectors of plants, so that both compute the same bits.
+//!
 //! Everything the equations need is here: arithmetic, `exp`, `sin`, `cos`, `sqrt`, `abs`,
 //! comparisons that yield a [`Real::Mask`], and [`Real::select`] in place of branches on
 //! values (a branch cannot differ between the lanes of one vector). `Real` deliberately
 //! has no ordering and no conversion back to `f64`: those exist only for one plant
 //! ([`Scalar`]).
+
+pub mod kernels;
+pub mod lanes;
+mod scalar;
 
 use std::fmt::Debug;
 use std::ops::{
@@ -90,6 +97,18 @@ pub trait Real:
     }
 }
 
+/// `[f(0), f(1), …, f(N − 1)]`: `std::array::from_fn` for numbers, as a plain loop that is
+/// always inlined. (The standard one may stay an outlined call inside a
+/// `#[target_feature]` function, and then runs without that function's instruction set.)
+#[inline(always)]
+pub fn array<T: Real, const N: usize>(mut f: impl FnMut(usize) -> T) -> [T; N] {
+    let mut a = [T::zero(); N];
+    for (i, v) in a.iter_mut().enumerate() {
+        *v = f(i);
+    }
+    a
+}
+
 /// One plant's floating-point scalar: `f32` or `f64`, with what the run loop needs
 /// beyond [`Real`] (widening, finiteness, step times).
 pub trait Scalar: Real<Mask = bool> + PartialOrd {
@@ -102,78 +121,3 @@ pub trait Scalar: Real<Mask = bool> + PartialOrd {
     /// Neither infinite nor NaN.
     fn is_finite(self) -> bool;
 }
-
-macro_rules! scalar_real {
-    ($t:ty, $name:literal) => {
-        impl Real for $t {
-            type Mask = bool;
-            #[inline(always)]
-            fn c(x: f64) -> Self {
-                x as $t
-            }
-            #[inline(always)]
-            fn invalid() -> Self {
-                <$t>::NAN
-            }
-            #[inline(always)]
-            fn exp(self) -> Self {
-                <$t>::exp(self)
-            }
-            #[inline(always)]
-            fn sin(self) -> Self {
-                <$t>::sin(self)
-            }
-            #[inline(always)]
-            fn cos(self) -> Self {
-                <$t>::cos(self)
-            }
-            #[inline(always)]
-            fn sqrt(self) -> Self {
-                <$t>::sqrt(self)
-            }
-            #[inline(always)]
-            fn abs(self) -> Self {
-                <$t>::abs(self)
-            }
-            #[inline(always)]
-            fn gt(self, other: Self) -> bool {
-                self > other
-            }
-            #[inline(always)]
-            fn lt(self, other: Self) -> bool {
-                self < other
-            }
-            #[inline(always)]
-            fn select(m: bool, a: Self, b: Self) -> Self {
-                if m {
-                    a
-                } else {
-                    b
-                }
-            }
-            #[inline(always)]
-            fn any(m: bool) -> bool {
-                m
-            }
-        }
-
-        impl Scalar for $t {
-            const NAME: &'static str = $name;
-            #[inline(always)]
-            fn f64(self) -> f64 {
-                self as f64
-            }
-            #[inline(always)]
-            fn from_index(n: usize) -> Self {
-                n as $t
-            }
-            #[inline(always)]
-            fn is_finite(self) -> bool {
-                <$t>::is_finite(self)
-            }
-        }
-    };
-}
-
-scalar_real!(f64, "f64");
-scalar_real!(f32, "f32");

@@ -119,6 +119,10 @@ pub struct BackendArgs {
     /// CPU worker threads (default: one per core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// Plants per SIMD vector on the CPU in f64: 1 is the scalar reference path, 4 or 8 the
+    /// lane path (bit-identical results); default: 8 with AVX-512, else 4.
+    #[arg(long, value_name = "N")]
+    pub cpu_lanes: Option<usize>,
     /// GPU invocations per plant: 1 (a plant in one invocation's registers) or 2, 4, 8,
     /// 16, 32, 64 (a plant spread over a workgroup). Default: 1 on CPU Vulkan devices, 16
     /// on GPUs.
@@ -162,9 +166,13 @@ pub struct BenchArgs {
     /// 10⁵ on the GPU backend).
     #[arg(long, value_delimiter = ',')]
     pub plants: Vec<usize>,
-    /// GPU adapter (substring of its name).
+    /// GPU adapter (substring of its name); with `--backend auto` it also admits a CPU
+    /// Vulkan device such as lavapipe, to compare it with the CPU backend in one run.
     #[arg(long)]
     pub adapter: Option<String>,
+    /// Width of the f64 lane rows (1: scalar rows only); default: 8 with AVX-512, else 4.
+    #[arg(long, value_name = "N")]
+    pub cpu_lanes: Option<usize>,
     /// GPU invocations per plant to measure (default: 1 and 16).
     #[arg(long, value_name = "N")]
     pub gpu_lanes: Option<usize>,
@@ -276,6 +284,10 @@ pub struct ValidateArgs {
     /// Worst plants to print.
     #[arg(long, default_value_t = 5)]
     pub show: usize,
+    /// Plants per SIMD vector of the CPU f64 reference: 1 is the scalar reference path, 4 or 8 the
+    /// lane path (bit-identical results); default: 8 with AVX-512, else 4.
+    #[arg(long, value_name = "N")]
+    pub cpu_lanes: Option<usize>,
 }
 
 /// Flags shared by `worst` and `margin`.

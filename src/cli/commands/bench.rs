@@ -2,7 +2,6 @@
 //! [`crate::bench::measure`], and whole campaigns timed by phase
 //! ([`crate::campaign::throughput`]: the `host` row, and the `campaign` row on the GPU).
 
-use crate::backend::cpu::CpuBackend;
 use crate::backend::{gpu, Precision};
 use crate::bench::{self, BenchRow};
 use crate::campaign::throughput::{self, CampaignRow};
@@ -31,19 +30,7 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
         let cores = std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(1);
-        for precision in [Precision::F64, Precision::F32] {
-            let single = CpuBackend::new(precision, 1)?;
-            rows.push(bench::measure(&single, &p, 1, 1, 3)?);
-            let all = CpuBackend::new(precision, cores)?;
-            let counts = if a.plants.is_empty() {
-                vec![8 * cores]
-            } else {
-                a.plants.clone()
-            };
-            for n in counts {
-                rows.push(bench::measure(&all, &p, n, cores, 2)?);
-            }
-        }
+        rows.extend(cpu_rows(&a, &p, cores)?);
     }
     if matches!(a.backend, BackendKind::Gpu | BackendKind::Auto) {
         rows.extend(gpu_rows(&a, &scn.run, &p, &mut campaigns)?);
@@ -51,8 +38,47 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
     print_rows(&rows, &campaigns, a.json)
 }
 
+/// The CPU rows: in f64 the scalar reference path (`lanes` 1), then the lane path
+/// (`--cpu-lanes`, default the widest the processor runs; skipped with `--cpu-lanes 1`), and
+/// the scalar path in f32; each on one core, then on all `cores`. One core integrates one
+/// plant on the scalar path and two packs on the lane path; all cores integrate
+/// `--plants` (default 8 plants per core on the scalar path, two packs per core on the lane
+/// path).
+fn cpu_rows(a: &BenchArgs, p: &RunParams, cores: usize) -> Result<Vec<BenchRow>, CliError> {
+    let mut rows = Vec::new();
+    for precision in [Precision::F64, Precision::F32] {
+        let mut widths = vec![Some(1)];
+        if precision == Precision::F64 && a.cpu_lanes != Some(1) {
+            widths.push(a.cpu_lanes);
+        }
+        for lanes in widths {
+            for threads in [1, cores] {
+                let b = super::cpu_with_lanes(precision, threads, lanes)?;
+                let per_thread = match b.lanes() {
+                    1 if threads == 1 => 1,
+                    1 => 8,
+                    l => 2 * l,
+                };
+                let counts = if a.plants.is_empty() || threads == 1 {
+                    vec![per_thread * threads]
+                } else {
+                    a.plants.clone()
+                };
+                for n in counts {
+                    let mut row =
+                        bench::measure(&b, p, n, threads, if threads == 1 { 3 } else { 2 })?;
+                    row.lanes = Some(b.lanes());
+                    rows.push(row);
+                }
+            }
+        }
+    }
+    Ok(rows)
+}
+
 /// The GPU rows: each mapping (`--gpu-lanes`; by default 1 and 16) at each plant count.
-/// `auto` measures hardware GPUs only (the CPU rows already measure this machine). The first
+/// `auto` measures hardware GPUs only (the CPU rows already measure this machine) unless
+/// `--adapter` names a CPU Vulkan device. The first
 /// mapping also times a whole campaign by phase (`--campaign-plants`, 0 for none) into
 /// `campaigns`.
 fn gpu_rows(
@@ -71,7 +97,13 @@ fn gpu_rows(
     let mut rows = Vec::new();
     for (i, lanes) in mappings.into_iter().enumerate() {
         let gpu = match gpu::GpuBackend::with_lanes(a.adapter.as_deref(), Some(lanes)) {
-            Ok(g) if a.backend == BackendKind::Auto && g.context().is_cpu() => return Ok(rows),
+            Ok(g)
+                if a.backend == BackendKind::Auto
+                    && g.context().is_cpu()
+                    && a.adapter.is_none() =>
+            {
+                return Ok(rows)
+            }
             Ok(g) => g,
             Err(_) if a.backend == BackendKind::Auto => return Ok(rows),
             Err(e) => return Err(e.into()),

@@ -178,6 +178,8 @@ fn replay_backend(a: &ReplayArgs, stored: &Manifest) -> Result<Box<dyn Backend>,
         precision,
         adapter: a.adapter.clone(),
         threads: 1,
+        // Traced runs take the scalar path whatever the width.
+        cpu_lanes: None,
         gpu_lanes: None,
     })
 }

@@ -32,8 +32,8 @@ pub fn run(a: ValidateArgs) -> Result<(), CliError> {
         gpu.config().lanes
     );
     let g = gpu.run_chunk(&plants)?;
-    let c32 = CpuBackend::new(Precision::F32, 0)?.run_chunk(&plants)?;
-    let c64 = CpuBackend::new(Precision::F64, 0)?.run_chunk(&plants)?;
+    let c32 = CpuBackend::with_lanes(Precision::F32, 0, Some(1))?.run_chunk(&plants)?;
+    let c64 = super::cpu_with_lanes(Precision::F64, 0, a.cpu_lanes)?.run_chunk(&plants)?;
     let mut checks = check_plants(&g, &c32, &c64);
     let failures = checks.iter().filter(|c| !c.passes()).count();
     checks.sort_by(|x, y| y.score().total_cmp(&x.score()));
