@@ -60,13 +60,14 @@ pub fn aggregate(
 ) -> Result<Headline, CampaignError> {
     let spec = c.plan.spec();
     let params = c.plan.columns();
-    let streamed = stream(stage, inputs, &params, &range, spec)?;
+    let streamed = stream(stage, inputs, c, &range)?;
     fault::point("after-plants-csv");
     let cols = &streamed.columns;
     let n = range.len();
     let (metrics, histograms) = column_statistics(stage, cols, spec, n)?;
     let sensitivity = sensitivity(cols, &params)?;
     let scatters = scatter_figures(stage, cols, &params, &sensitivity, spec, n)?;
+    let analysis = super::analysis::analyse(stage, cols, c, &range, &sensitivity)?;
     let summary = Summary {
         scenario_sha256: c.hash.clone(),
         first_plant: range.start,
@@ -76,6 +77,8 @@ pub fn aggregate(
         worst: streamed.worst.entries(&params),
         worst_ranked_by: ranked_by(spec),
         sensitivity,
+        prcc_plants: analysis.prcc_plants,
+        prcc: analysis.prcc,
     };
     let sp = stage.path("summary.json");
     let text =
@@ -87,7 +90,11 @@ pub fn aggregate(
         summary,
         histograms,
         scatters,
-        notes: report_notes(c.plan.plants(), &range),
+        notes: report_notes(c.plan.plants(), &range)
+            .into_iter()
+            .chain(analysis.notes)
+            .collect(),
+        sections: analysis.sections,
     };
     let rp = stage.path("report.html");
     html::write_report(&report, &rp).map_err(io(&rp))?;
@@ -147,11 +154,13 @@ impl Streamed {
 fn stream(
     stage: &Staged,
     inputs: &[Input],
-    params: &[String],
+    c: &Campaign,
     range: &Range<usize>,
-    spec: &Spec,
 ) -> Result<Streamed, CampaignError> {
-    let header = table::header(params);
+    let params = &c.plan.columns();
+    let spec = c.plan.spec();
+    let design = c.plan.saltelli_base().is_some();
+    let header = table::header_with_design(params, design);
     let plants_path = stage.path("plants.csv");
     fault::io("stage").map_err(io(&plants_path))?;
     let mut out = BufWriter::new(std::fs::File::create(&plants_path).map_err(io(&plants_path))?);
@@ -174,11 +183,12 @@ fn stream(
             if line.is_empty() {
                 continue;
             }
-            let row = table::parse_row(&line, params.len()).map_err(|e| {
+            let row = table::parse_row_with_design(&line, params.len(), design).map_err(|e| {
                 CampaignError::Mismatch(format!("{} line {}: {e}", input.path.display(), ln + 1))
             })?;
             check_plant(&row, expected, range, &input.path)?;
             check_row(&row, spec, &input.path)?;
+            check_design(&row, c, &input.path)?;
             expected += 1;
             out.write_all(line.as_bytes())
                 .and_then(|_| out.write_all(b"\n"))
@@ -292,6 +302,30 @@ fn check_row(row: &Row, spec: &Spec, path: &Path) -> Result<(), CampaignError> {
         )));
     }
     Ok(())
+}
+
+/// A `saltelli` row's `design` and `base` must be its plant's.
+fn check_design(row: &Row, c: &Campaign, path: &Path) -> Result<(), CampaignError> {
+    let want = c.plan.design(row.plant);
+    if row.design == want {
+        return Ok(());
+    }
+    Err(CampaignError::Mismatch(format!(
+        "{}: plant {}: design {:?}, but the campaign's Saltelli design gives {:?}; the file was not written by edfj-mc or was edited",
+        path.display(),
+        row.plant,
+        row.design,
+        want
+    )))
+}
+
+impl super::analysis::ColumnSource for Columns {
+    fn param(&self, p: usize) -> Result<Vec<f64>, CampaignError> {
+        Columns::param(self, p)
+    }
+    fn metric(&self, c: MetricColumn) -> Result<Vec<f64>, CampaignError> {
+        Columns::metric(self, c)
+    }
 }
 
 /// Column files of the numeric columns: the sampled parameters, then the metric columns.

@@ -396,7 +396,7 @@ pub fn validate_plants(
 
 /// Creates the work directory and records the run's identity in it (atomically; a resumed
 /// run keeps the file it found).
-fn record_progress(plan: &RunPlan, out: &mut OutDir) -> Result<PathBuf, CampaignError> {
+pub fn record_progress(plan: &RunPlan, out: &mut OutDir) -> Result<PathBuf, CampaignError> {
     let work = out.create_work().map_err(io(out.work()))?;
     let pj = work.join(PROGRESS);
     if pj.exists() {
@@ -418,8 +418,7 @@ fn pending_chunks(
     let mut todo = Vec::new();
     let mut resumed = 0;
     for r in &all {
-        let p = chunk_path(work, r.start);
-        if p.exists() && count_lines(&p).map_err(io(&p))? == r.len() {
+        if chunk_done(work, r)? {
             resumed += 1;
         } else {
             todo.push(r.clone());
@@ -429,6 +428,30 @@ fn pending_chunks(
         eprintln!("resuming: {resumed} of {} chunks already done", all.len());
     }
     Ok((todo, resumed))
+}
+
+/// The chunk `r` is finished in `work` (what `--resume` keeps).
+pub fn chunk_done(work: &Path, r: &Range<usize>) -> Result<bool, CampaignError> {
+    let p = chunk_path(work, r.start);
+    Ok(p.exists() && count_lines(&p).map_err(io(&p))? == r.len())
+}
+
+/// The rows of the finished chunk `r` of `work`, parsed; the hook of
+/// [`super::sequential`], which decides after each chunk whether to stop.
+pub fn chunk_rows(
+    c: &Campaign,
+    work: &Path,
+    r: &Range<usize>,
+) -> Result<Vec<table::Row>, CampaignError> {
+    let p = chunk_path(work, r.start);
+    let text = std::fs::read_to_string(&p).map_err(io(&p))?;
+    let design = c.plan.saltelli_base().is_some();
+    text.lines()
+        .map(|line| {
+            table::parse_row_with_design(line, c.plan.dims(), design)
+                .map_err(|e| CampaignError::Mismatch(format!("{}: {e}", p.display())))
+        })
+        .collect()
 }
 
 /// Simulates the chunks `todo` ([`RunPlan::per_call`] per backend call) and writes each
@@ -472,7 +495,14 @@ pub fn compute_chunks(
             let mut text = String::with_capacity(r.len() * 400);
             for k in r.clone() {
                 let pass = (!spec.is_empty()).then(|| spec.passes(&metrics[i]));
-                text.push_str(&table::row(k, &values[i], &metrics[i], pass));
+                let design = c.plan.design(k);
+                text.push_str(&table::row_with_design(
+                    k,
+                    design.as_ref(),
+                    &values[i],
+                    &metrics[i],
+                    pass,
+                ));
                 i += 1;
             }
             let p = chunk_path(work, r.start);
@@ -512,6 +542,33 @@ pub fn finish(
     counts: ChunkCounts,
     start: Instant,
 ) -> Result<RunReport, CampaignError> {
+    let none = Annex::default();
+    finish_with(c, backend, plan, opts, out, counts, start, &none)
+}
+
+/// What a caller driving the engine adds to its output (e.g. [`super::sequential`]'s
+/// stopping record): files written into the stage beside the aggregates, and notes shown
+/// under the report's header.
+#[derive(Clone, Debug, Default)]
+pub struct Annex {
+    /// (file name in the output, contents).
+    pub files: Vec<(String, Vec<u8>)>,
+    /// Lines for the report's notes.
+    pub notes: Vec<String>,
+}
+
+/// [`finish`] with an [`Annex`].
+#[allow(clippy::too_many_arguments)]
+pub fn finish_with(
+    c: &Campaign,
+    backend: &dyn Backend,
+    plan: &RunPlan,
+    opts: &RunOptions,
+    out: &mut OutDir,
+    counts: ChunkCounts,
+    start: Instant,
+    annex: &Annex,
+) -> Result<RunReport, CampaignError> {
     let work = out.work();
     let stage = out.stage().map_err(io(&work))?;
     let inputs: Vec<Input> = chunks(plan.range.clone(), plan.chunk)
@@ -529,8 +586,13 @@ pub fn finish(
         seed: c.plan.seed(),
         method: c.plan.method().as_str().to_string(),
         wall_time_s: start.elapsed().as_secs_f64(),
+        notes: annex.notes.clone(),
     };
     let aggregated = aggregate::aggregate(&stage, &inputs, c, plan.range.clone(), info)?;
+    for (name, bytes) in &annex.files {
+        let p = stage.path(name);
+        std::fs::write(&p, bytes).map_err(io(&p))?;
+    }
     let scn_path = stage.path("scenario.toml");
     std::fs::write(&scn_path, c.scenario_toml()?).map_err(io(&scn_path))?;
     let wall = start.elapsed().as_secs_f64();

@@ -62,6 +62,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<RunReport, Cam
         seed: c.plan.seed(),
         method: c.plan.method().as_str().into(),
         wall_time_s: shard_wall,
+        notes: Vec::new(),
     };
     let aggregated = aggregate::aggregate(&stage, &inputs, &c, 0..n, info)?;
     let sp = stage.path("scenario.toml");

@@ -10,7 +10,12 @@
 //! `validate` start from.
 //!
 //! - [`distributions`]: inverse-CDF maps from u ∈ (0, 1) to values.
-//! - [`sampling`]: unit points (`random`, `lhs`, `sobol`).
+//! - [`sampling`]: unit points (`random`, `lhs`, `sobol`, `saltelli`).
+//! - [`saltelli`]: the blocks of the Saltelli design and the `design`/`base` tags.
+//! - [`analysis`]: the analyses beyond the summary (PRCC, Sobol' indices, exceedance
+//!   curves, the scatter-plot matrix) and their report sections.
+//! - [`sequential`]: `run --target-halfwidth` and `run --demonstrate` (stopping rules over
+//!   prefix-stable chunks).
 //! - [`uncertainty`]: `[uncertainty]` entries over the scenario's numeric keys.
 //! - [`spec`]: pass/fail thresholds.
 //! - [`shard`]: plant ranges of shards.
@@ -25,12 +30,15 @@
 //! `table` rows; all three report through `error`.
 
 pub mod aggregate;
+pub mod analysis;
 pub mod distributions;
 pub mod engine;
 pub mod error;
 pub mod manifest;
 pub mod merge;
+pub mod saltelli;
 pub mod sampling;
+pub mod sequential;
 pub mod shard;
 pub mod spec;
 pub mod table;
@@ -130,9 +138,10 @@ impl CampaignPlan {
     ///
     /// `[sampling]`: `plants` (required, integer > 0; `--plants N` is
     /// `--set sampling.plants=N`), `seed` (integer ≥ 0, default 0), `method`
-    /// (`"random"` default, `"lhs"`, `"sobol"`).
+    /// (`"random"` default, `"lhs"`, `"sobol"`, `"saltelli"`), and for `saltelli` the
+    /// base size `base` = N instead of (or agreeing with) `plants` = N·(d + 2).
     pub fn from_scenario(s: &Scenario) -> Result<CampaignPlan, ScenarioError> {
-        let (plants, seed, method) = parse_sampling(s.sampling.as_ref())?;
+        let (plants, base, seed, method) = parse_sampling(s.sampling.as_ref())?;
         let params = uncertainty::parse(s.uncertainty.as_ref(), &s.run)?;
         let mut offsets = Vec::with_capacity(params.len());
         let mut dims = 0;
@@ -140,6 +149,7 @@ impl CampaignPlan {
             offsets.push(dims);
             dims += p.draws();
         }
+        let plants = resolve_plants(plants, base, method, dims)?;
         let sampler = Sampler::new(method, seed, plants, dims)
             .map_err(|r| ScenarioError::new("sampling.method", r))?;
         let spec = Spec::parse(s.spec.as_ref())?;
@@ -239,14 +249,92 @@ impl CampaignPlan {
     pub fn spec(&self) -> &Spec {
         &self.spec
     }
+
+    /// The base size N of a `saltelli` design (plants / (d + 2)); `None` for other methods.
+    pub fn saltelli_base(&self) -> Option<usize> {
+        (self.method == Method::Saltelli).then(|| self.plants / saltelli::group(self.dims()))
+    }
+
+    /// Plant k's `design` tag and `base` index in a `saltelli` design (`None` for other
+    /// methods): `("A", j)`, `("B", j)` or `("AB:<column>", j)`.
+    pub fn design(&self, k: usize) -> Option<(String, usize)> {
+        (self.method == Method::Saltelli).then(|| {
+            let (j, block) = saltelli::locate(k, self.dims());
+            let tag = match block {
+                saltelli::Block::AB(i) => {
+                    let (p, off) = self.column_owner(i);
+                    format!("AB:{}", self.params[p].columns[i - off])
+                }
+                b => saltelli::tag(b, &[]),
+            };
+            (tag, j)
+        })
+    }
+
+    /// The parameter that owns scalar column `i`, and the offset of its first column.
+    fn column_owner(&self, i: usize) -> (usize, usize) {
+        let p = self.offsets.partition_point(|&off| off <= i) - 1;
+        (p, self.offsets[p])
+    }
 }
 
-fn parse_sampling(t: Option<&toml::Table>) -> Result<(usize, u64, Method), ScenarioError> {
-    const KEYS: &str = "plants, seed, method";
+/// The number of plants from `plants` and, for `saltelli`, `base`.
+fn resolve_plants(
+    plants: Option<usize>,
+    base: Option<usize>,
+    method: Method,
+    dims: usize,
+) -> Result<usize, ScenarioError> {
+    const REQUIRED: &str = "required: the number of plants ([sampling] plants = N, or --plants N)";
+    if method != Method::Saltelli {
+        if base.is_some() {
+            return Err(ScenarioError::new(
+                "sampling.base",
+                "only for method = \"saltelli\" (the base size N of the design)",
+            ));
+        }
+        return plants.ok_or_else(|| ScenarioError::new("sampling.plants", REQUIRED));
+    }
+    if dims == 0 {
+        return Err(ScenarioError::new(
+            "sampling.method",
+            "saltelli needs sampled parameters ([uncertainty])",
+        ));
+    }
+    let g = saltelli::group(dims);
+    match (plants, base) {
+        (None, None) => Err(ScenarioError::new(
+            "sampling.base",
+            format!("required for saltelli: the base size N (the design has N·(d + 2) = N·{g} plants)"),
+        )),
+        (None, Some(n)) => n
+            .checked_mul(g)
+            .ok_or_else(|| ScenarioError::new("sampling.base", "too large")),
+        (Some(p), None) if p % g == 0 => Ok(p),
+        (Some(p), None) => Err(ScenarioError::new(
+            "sampling.plants",
+            format!(
+                "a saltelli design has N·(d + 2) plants, a multiple of {g} here ({} or {}); give the base size with sampling.base = N or `sensitivity --base N`",
+                (p / g).max(1) * g,
+                (p / g + 1) * g
+            ),
+        )),
+        (Some(p), Some(n)) if Some(p) == n.checked_mul(g) => Ok(p),
+        (Some(p), Some(n)) => Err(ScenarioError::new(
+            "sampling.plants",
+            format!("{p} plants disagree with base = {n} (the design has {n}·{g} plants)"),
+        )),
+    }
+}
+
+type Sampling = (Option<usize>, Option<usize>, u64, Method);
+
+fn parse_sampling(t: Option<&toml::Table>) -> Result<Sampling, ScenarioError> {
+    const KEYS: &str = "plants, seed, method, base";
     let get = |k: &str| t.and_then(|t| t.get(k));
     if let Some(t) = t {
         for k in t.keys() {
-            if !["plants", "seed", "method"].contains(&k.as_str()) {
+            if !["plants", "seed", "method", "base"].contains(&k.as_str()) {
                 return Err(ScenarioError::new(
                     format!("sampling.{k}"),
                     format!("unknown key (expected one of: {KEYS})"),
@@ -265,24 +353,21 @@ fn parse_sampling(t: Option<&toml::Table>) -> Result<(usize, u64, Method), Scena
             )),
         }
     };
-    let plants = match get("plants") {
-        None => {
+    let count = |k: &str| -> Result<Option<usize>, ScenarioError> {
+        let Some(v) = get(k) else { return Ok(None) };
+        let n = integer(k, v)?;
+        if n <= 0 {
             return Err(ScenarioError::new(
-                "sampling.plants",
-                "required: the number of plants ([sampling] plants = N, or --plants N)",
-            ))
+                format!("sampling.{k}"),
+                format!("must be a positive integer (got {n})"),
+            ));
         }
-        Some(v) => {
-            let n = integer("plants", v)?;
-            if n <= 0 {
-                return Err(ScenarioError::new(
-                    "sampling.plants",
-                    format!("must be a positive integer (got {n})"),
-                ));
-            }
-            usize::try_from(n).map_err(|_| ScenarioError::new("sampling.plants", "too large"))?
-        }
+        usize::try_from(n)
+            .map(Some)
+            .map_err(|_| ScenarioError::new(format!("sampling.{k}"), "too large"))
     };
+    let plants = count("plants")?;
+    let base = count("base")?;
     let seed = match get("seed") {
         None => 0,
         Some(v) => {
@@ -303,12 +388,9 @@ fn parse_sampling(t: Option<&toml::Table>) -> Result<(usize, u64, Method), Scena
         Some(other) => {
             return Err(ScenarioError::new(
                 "sampling.method",
-                format!(
-                    "expected \"random\", \"lhs\" or \"sobol\", got {}",
-                    kind(other)
-                ),
+                format!("expected {}, got {}", Method::EXPECTED, kind(other)),
             ))
         }
     };
-    Ok((plants, seed, method))
+    Ok((plants, base, seed, method))
 }

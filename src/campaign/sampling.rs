@@ -18,8 +18,15 @@
 //!   bits (uniform within its finest cell, which keeps every stratification). Plant k does
 //!   not depend on N.
 //!
+//! - `saltelli`: the Saltelli design of [`super::saltelli`]: plant k is row j = ⌊k/(d+2)⌋
+//!   of A, B or AB_i, whose coordinates are those of `sobol` point j of a 2d-dimensional
+//!   sequence (A: the first d, B: the last d). Plant k does not depend on N.
+//!
 //! All coordinates are ((52-bit integer) + 1/2)·2⁻⁵², so never exactly 0 or 1.
 
+use super::saltelli;
+pub use crate::stats::hash::hash4;
+use crate::stats::hash::mix64;
 use std::fmt;
 use std::str::FromStr;
 use std::sync::OnceLock;
@@ -33,6 +40,8 @@ pub enum Method {
     Lhs,
     /// Owen-scrambled Sobol points.
     Sobol,
+    /// The Saltelli design (A, B, AB_i) over a 2d-dimensional scrambled Sobol base.
+    Saltelli,
 }
 
 impl Method {
@@ -42,8 +51,20 @@ impl Method {
             Method::Random => "random",
             Method::Lhs => "lhs",
             Method::Sobol => "sobol",
+            Method::Saltelli => "saltelli",
         }
     }
+
+    /// Plant k does not depend on the number of plants, so a campaign of N plants is the
+    /// first N of a larger one (`random`, `sobol`, `saltelli`; not `lhs`).
+    pub fn prefix_stable(self) -> bool {
+        !matches!(self, Method::Lhs)
+    }
+}
+
+impl Method {
+    /// The method names, for messages.
+    pub const EXPECTED: &'static str = "\"random\", \"lhs\", \"sobol\" or \"saltelli\"";
 }
 
 impl fmt::Display for Method {
@@ -59,8 +80,10 @@ impl FromStr for Method {
             "random" => Ok(Method::Random),
             "lhs" => Ok(Method::Lhs),
             "sobol" => Ok(Method::Sobol),
+            "saltelli" => Ok(Method::Saltelli),
             other => Err(format!(
-                "unknown method `{other}` (expected \"random\", \"lhs\" or \"sobol\")"
+                "unknown method `{other}` (expected {})",
+                Method::EXPECTED
             )),
         }
     }
@@ -71,30 +94,12 @@ pub const SOBOL_MAX_DIMS: usize = 128;
 /// Largest campaign the Sobol generator supports (32-bit indices).
 pub const SOBOL_MAX_PLANTS: usize = 1 << 32;
 
-const GOLDEN: u64 = 0x9e37_79b9_7f4a_7c15;
 const TAG_RANDOM: u64 = 1;
 const TAG_LHS_PERM: u64 = 2;
 const TAG_LHS_JITTER: u64 = 3;
 const TAG_SOBOL_SCRAMBLE: u64 = 4;
 const TAG_SOBOL_LOW_BITS: u64 = 5;
 const FEISTEL_ROUNDS: usize = 6;
-
-/// The SplitMix64 finaliser (a bijection of u64 with full avalanche).
-#[inline]
-fn mix64(mut z: u64) -> u64 {
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
-/// A 64-bit hash of (seed, tag, a, b): each input goes through the finaliser before it is
-/// chained, so neighbouring counters give unrelated outputs.
-#[inline]
-pub fn hash4(seed: u64, tag: u64, a: u64, b: u64) -> u64 {
-    let mut h = mix64(seed ^ mix64(tag.wrapping_mul(GOLDEN)));
-    h = mix64(h ^ mix64(a.wrapping_add(GOLDEN)));
-    mix64(h ^ mix64(b.wrapping_add(0x632b_e59b_d9b4_e019)))
-}
 
 /// Maps the top 52 bits of `n` to the open interval: ((n >> 12) + 1/2)·2⁻⁵² ∈ [2⁻⁵³, 1 − 2⁻⁵³].
 #[inline]
@@ -131,16 +136,24 @@ impl Sampler {
                     .map(|d| FeistelPerm::new(plants as u64, seed, d as u64))
                     .collect();
             }
-            Method::Sobol => {
-                if dims > SOBOL_MAX_DIMS {
+            Method::Sobol | Method::Saltelli => {
+                let (base_dims, points) = if method == Method::Sobol {
+                    (dims, plants)
+                } else {
+                    (2 * dims, plants.div_ceil(saltelli::group(dims)))
+                };
+                if base_dims > SOBOL_MAX_DIMS {
                     return Err(format!(
-                        "sobol supports at most {SOBOL_MAX_DIMS} dimensions, and [uncertainty] draws {dims}: use \"random\" or \"lhs\", or share draws (shared = true)"
+                        "{method} supports at most {} dimensions, and [uncertainty] draws {dims}: use \"random\" or \"lhs\", or share draws (shared = true)",
+                        if method == Method::Sobol { SOBOL_MAX_DIMS } else { SOBOL_MAX_DIMS / 2 }
                     ));
                 }
-                if plants > SOBOL_MAX_PLANTS {
-                    return Err(format!("sobol supports at most 2^32 plants (got {plants})"));
+                if points > SOBOL_MAX_PLANTS {
+                    return Err(format!(
+                        "{method} supports at most 2^32 Sobol points (got {points})"
+                    ));
                 }
-                scramble = (0..dims)
+                scramble = (0..base_dims)
                     .map(|d| (hash4(seed, TAG_SOBOL_SCRAMBLE, d as u64, 0) >> 32) as u32)
                     .collect();
             }
@@ -188,13 +201,20 @@ impl Sampler {
                     u
                 }
             }
-            Method::Sobol => {
-                let x = sobol_u32(k as u32, dim);
-                let y = nested_uniform_scramble(x, self.scramble[dim]);
-                let low = hash4(self.seed, TAG_SOBOL_LOW_BITS, k64, d64) >> 32;
-                open01(((y as u64) << 32) | low)
+            Method::Sobol => self.sobol_coord(k, dim),
+            Method::Saltelli => {
+                let (j, block) = saltelli::locate(k, self.dims);
+                self.sobol_coord(j, saltelli::source_dim(block, dim, self.dims))
             }
         }
+    }
+
+    /// Coordinate `dim` of scrambled Sobol point `k`.
+    fn sobol_coord(&self, k: usize, dim: usize) -> f64 {
+        let x = sobol_u32(k as u32, dim);
+        let y = nested_uniform_scramble(x, self.scramble[dim]);
+        let low = hash4(self.seed, TAG_SOBOL_LOW_BITS, k as u64, dim as u64) >> 32;
+        open01(((y as u64) << 32) | low)
     }
 
     /// Plant `k`'s point.

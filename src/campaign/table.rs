@@ -6,6 +6,10 @@
 //! exact `f64` values; the metrics of a diverged plant are left blank (they describe a
 //! trajectory cut short and must not enter error statistics), and `pass` is blank when the
 //! scenario has no `[spec]`.
+//!
+//! A `saltelli` campaign's rows carry two more columns after `plant`
+//! ([`DESIGN_COLUMNS`]): the plant's `design` block (`A`, `B`, `AB:<parameter>`) and its
+//! `base` index ([`super::saltelli`]).
 
 use crate::metric::{column_names, column_values, ColumnValues, MetricColumn};
 use crate::sim::metrics::RunMetrics;
@@ -14,9 +18,20 @@ use std::fmt::Write as _;
 /// The columns after the metric columns.
 const TRAILING: [&str; 3] = ["diverged", "t_diverged", "pass"];
 
+/// The columns after `plant` of a `saltelli` campaign's rows.
+pub const DESIGN_COLUMNS: [&str; 2] = ["design", "base"];
+
 /// The header of `plants.csv` for these sampled columns.
 pub fn header(param_columns: &[String]) -> String {
+    header_with_design(param_columns, false)
+}
+
+/// The header of `plants.csv`, with the [`DESIGN_COLUMNS`] when `design`.
+pub fn header_with_design(param_columns: &[String], design: bool) -> String {
     let mut cols = vec!["plant".to_string()];
+    if design {
+        cols.extend(DESIGN_COLUMNS.map(String::from));
+    }
     cols.extend(param_columns.iter().cloned());
     cols.extend(column_names());
     cols.extend(TRAILING.map(String::from));
@@ -25,8 +40,23 @@ pub fn header(param_columns: &[String]) -> String {
 
 /// One CSV line (with its newline).
 pub fn row(plant: usize, params: &[f64], m: &RunMetrics, pass: Option<bool>) -> String {
+    row_with_design(plant, None, params, m, pass)
+}
+
+/// One CSV line (with its newline), with the `design` tag and `base` index of a `saltelli`
+/// campaign's plant when `design` is given.
+pub fn row_with_design(
+    plant: usize,
+    design: Option<&(String, usize)>,
+    params: &[f64],
+    m: &RunMetrics,
+    pass: Option<bool>,
+) -> String {
     let mut s = String::with_capacity(512);
     let _ = write!(s, "{plant}");
+    if let Some((tag, base)) = design {
+        let _ = write!(s, ",{tag},{base}");
+    }
     for v in params {
         let _ = write!(s, ",{v:?}");
     }
@@ -69,6 +99,8 @@ pub struct Row {
     pub t_diverged: Option<f64>,
     /// Pass against the spec (None without a spec).
     pub pass: Option<bool>,
+    /// The `design` tag and `base` index (a `saltelli` campaign's row).
+    pub design: Option<(String, usize)>,
 }
 
 fn num(field: &str, what: &str) -> Result<f64, String> {
@@ -83,14 +115,31 @@ fn num(field: &str, what: &str) -> Result<f64, String> {
 
 /// Parses one line written by [`row`] for a table of `n_params` sampled columns.
 pub fn parse_row(line: &str, n_params: usize) -> Result<Row, String> {
-    let f: Vec<&str> = line.trim_end_matches(['\n', '\r']).split(',').collect();
-    let expected = 1 + n_params + MetricColumn::COUNT + TRAILING.len();
+    parse_row_with_design(line, n_params, false)
+}
+
+/// Parses one line written by [`row_with_design`]; `design`: the row has the
+/// [`DESIGN_COLUMNS`].
+pub fn parse_row_with_design(line: &str, n_params: usize, design: bool) -> Result<Row, String> {
+    let mut f: Vec<&str> = line.trim_end_matches(['\n', '\r']).split(',').collect();
+    let tags = if design { DESIGN_COLUMNS.len() } else { 0 };
+    let expected = 1 + tags + n_params + MetricColumn::COUNT + TRAILING.len();
     if f.len() != expected {
         return Err(format!("expected {expected} fields, found {}", f.len()));
     }
     let plant = f[0]
         .parse()
         .map_err(|_| format!("plant index `{}` is not an integer", f[0]))?;
+    let design = if design {
+        let base = f[2]
+            .parse()
+            .map_err(|_| format!("base index `{}` is not an integer", f[2]))?;
+        let tag = f[1].to_string();
+        f.drain(1..1 + tags);
+        Some((tag, base))
+    } else {
+        None
+    };
     let params = f[1..1 + n_params]
         .iter()
         .map(|v| num(v, "parameter"))
@@ -120,6 +169,7 @@ pub fn parse_row(line: &str, n_params: usize) -> Result<Row, String> {
         diverged,
         t_diverged: if t.is_nan() { None } else { Some(t) },
         pass: b(pass, "pass")?,
+        design,
     })
 }
 
@@ -159,5 +209,13 @@ mod tests {
             header(&["a_1".into()]).split(',').count(),
             1 + 1 + MetricColumn::COUNT + 3
         );
+        let tag = ("AB:x_2".to_string(), 17);
+        let line = row_with_design(3, Some(&tag), &[0.25, 2.0], &m, Some(false));
+        assert!(line.starts_with("3,AB:x_2,17,0.25,2.0,"), "{line}");
+        let r = parse_row_with_design(&line, 2, true).unwrap();
+        assert_eq!(r.design, Some(tag), "{line}");
+        assert_eq!((r.plant, r.params.clone()), (3, vec![0.25, 2.0]));
+        assert!(parse_row(&line, 2).is_err(), "a tagged row is not an untagged one");
+        assert!(header_with_design(&["a".into()], true).starts_with("plant,design,base,a,"));
     }
 }

@@ -22,6 +22,9 @@ pub enum Command {
     Simulate(SimulateArgs),
     /// A Monte Carlo campaign over the scenario's [uncertainty].
     Run(RunArgs),
+    /// Sobol' indices: a campaign on the Saltelli design of a base of N points (`run` with
+    /// [sampling] method = "saltelli", base = N); writes sobol.json beside the run's outputs.
+    Sensitivity(SensitivityArgs),
     /// Combine the outputs of the shards of one campaign.
     Merge(MergeArgs),
     /// Re-simulate one plant of a campaign with its full trajectory and figures.
@@ -198,6 +201,49 @@ pub struct RunArgs {
     #[arg(long)]
     pub resume: bool,
     /// Plants per chunk (the unit of progress and of --resume; default: the backend's).
+    #[arg(long)]
+    pub chunk: Option<usize>,
+    /// Add chunks of plants until the 95 % Wilson half-width of the pass rate is at most H
+    /// (or --plants, the cap, is reached); the output is that of `run --plants <count>`.
+    /// Needs a [spec] and random or sobol sampling.
+    #[arg(long, value_name = "H", conflicts_with = "demonstrate")]
+    pub target_halfwidth: Option<f64>,
+    /// Zero-failure demonstration of a pass probability ≥ P at 95 % confidence: n =
+    /// ⌈ln 0.05 / ln(1 − P)⌉ plants, stopping at the first failure (exit 1, naming it).
+    /// Needs a [spec] and random or sobol sampling; sets the plant count itself.
+    #[arg(long, value_name = "P", conflicts_with = "plants")]
+    pub demonstrate: Option<f64>,
+    /// Backend selection.
+    #[command(flatten)]
+    pub backend: BackendArgs,
+}
+
+/// `edfj-mc sensitivity`.
+#[derive(clap::Args, Debug)]
+pub struct SensitivityArgs {
+    /// Scenario and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Base size N of the design (N·(d + 2) plants for d sampled scalars); a power of two
+    /// keeps the Sobol base balanced.
+    #[arg(long, value_name = "N")]
+    pub base: usize,
+    /// Sampling seed (same as `--set sampling.seed=S`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Run shard s of S of the design (merge the shards for sobol.json).
+    #[arg(long, value_name = "s/S")]
+    pub shard: Option<String>,
+    /// Overwrite an output directory that holds results or an interrupted run.
+    #[arg(long)]
+    pub force: bool,
+    /// Continue an interrupted run in --out.
+    #[arg(long)]
+    pub resume: bool,
+    /// Plants per chunk.
     #[arg(long)]
     pub chunk: Option<usize>,
     /// Backend selection.

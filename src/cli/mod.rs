@@ -13,6 +13,7 @@ pub fn run(cli: args::Cli) -> Result<(), CliError> {
     match cli.command {
         args::Command::Simulate(a) => commands::simulate::run(a),
         args::Command::Run(a) => commands::run::run(a),
+        args::Command::Sensitivity(a) => commands::sensitivity::run(a),
         args::Command::Merge(a) => commands::merge::run(a),
         args::Command::Replay(a) => commands::replay::run(a),
         args::Command::Validate(a) => commands::validate::run(a),

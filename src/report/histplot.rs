@@ -3,7 +3,9 @@
 //! report: DejaVu Sans text ([`super::font`]), axis titles with units, tick labels with at
 //! most four significant digits (exponent form for very small or large magnitudes), a log x
 //! axis for log-binned histograms, and the spec threshold and the p95 drawn as vertical lines
-//! with a legend.
+//! with a legend. The axes follow the data: a spec limit far from it is an arrow at the edge
+//! with its value ([`super::axis`]), and a metric that is the same for every plant is said
+//! in words ("all 1024 plants: 1.072e4 V") instead of drawn as one wide bar.
 //!
 //! PNG encoding goes through plotters' bitmap backend, which writes files; read the file back
 //! (e.g. [`super::html::Figure::from_png_file`]) to embed it in the report.
@@ -15,6 +17,7 @@ use plotters::coord::ranged1d::{Ranged, ValueFormatter};
 use plotters::coord::types::{RangedCoordf64, RangedCoordu64};
 use plotters::prelude::*;
 
+use super::axis::{self, LimitMark};
 use super::number::fmt_value;
 use crate::stats::Histogram;
 
@@ -124,14 +127,20 @@ pub fn write_histogram_png(
         draw_empty(&root, plot.title, "no finite values to plot").map_err(draw_err(path))?;
         return root.present().map_err(draw_err(path));
     }
+    if hist.counts.len() == 1 {
+        // Only a constant column has one bin (every other has at least MIN_BINS).
+        let v = plot.p95.unwrap_or((hist.edges[0] + hist.edges[1]) / 2.0);
+        draw_constant(&root, plot, v, hist.total()).map_err(draw_err(path))?;
+        return root.present().map_err(draw_err(path));
+    }
     let mut lo = hist.edges[0];
     let mut hi = *hist.edges.last().unwrap();
     let log = hist.log_scale;
-    for t in [plot.threshold, plot.p95].into_iter().flatten() {
-        if t.is_finite() && (!log || t > 0.0) {
-            lo = lo.min(t);
-            hi = hi.max(t);
-        }
+    let mark = axis::place_limit(lo, hi, plot.threshold, log);
+    (lo, hi) = axis::include(lo, hi, mark);
+    if let Some(t) = plot.p95.filter(|t| t.is_finite() && (!log || *t > 0.0)) {
+        lo = lo.min(t);
+        hi = hi.max(t);
     }
     let x = padded(lo, hi, 0.03, log);
     let ymax = hist.counts.iter().copied().max().unwrap_or(1).max(1);
@@ -151,14 +160,40 @@ pub fn write_histogram_png(
         let c = chart
             .build_cartesian_2d(x.log_scale(), 0u64..ytop)
             .map_err(draw_err(path))?;
-        draw_histogram_body(c, hist, plot, &x_title, ytop).map_err(draw_err(path))?;
+        draw_histogram_body(c, hist, plot, mark, &x_title, ytop).map_err(draw_err(path))?;
     } else {
         let c = chart
             .build_cartesian_2d(x, 0u64..ytop)
             .map_err(draw_err(path))?;
-        draw_histogram_body(c, hist, plot, &x_title, ytop).map_err(draw_err(path))?;
+        draw_histogram_body(c, hist, plot, mark, &x_title, ytop).map_err(draw_err(path))?;
     }
     root.present().map_err(draw_err(path))
+}
+
+/// A constant column: its value in words, and where it stands against the limit.
+fn draw_constant(
+    root: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    plot: &HistogramPlot<'_>,
+    v: f64,
+    n: u64,
+) -> DrawResult {
+    let unit = if plot.unit.is_empty() {
+        String::new()
+    } else {
+        format!(" {}", plot.unit)
+    };
+    let who = if plot.excluded > 0 {
+        format!("all {n} plants that did not diverge")
+    } else {
+        format!("all {n} plants")
+    };
+    let mut lines = vec![format!("{who}: {}{unit}", fmt_value(v))];
+    lines.push(format!("(exactly {v:?}{unit}; nothing to bin)"));
+    if let Some(t) = plot.threshold {
+        let side = if v <= t { "within" } else { "above" };
+        lines.push(format!("{side} the spec limit {}{unit}", fmt_value(t)));
+    }
+    draw_message(root, plot.title, &lines)
 }
 
 type DrawResult =
@@ -168,6 +203,7 @@ fn draw_histogram_body<'a, X>(
     mut chart: ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, RangedCoordu64>>,
     hist: &Histogram,
     plot: &HistogramPlot<'_>,
+    mark: LimitMark,
     x_title: &str,
     ytop: u64,
 ) -> DrawResult
@@ -253,7 +289,7 @@ where
             .label(format!("p95 = {}", fmt_value(p)))
             .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], P95.stroke_width(2)));
     }
-    if let Some(t) = plot.threshold.filter(|v| v.is_finite()) {
+    if let LimitMark::Inside(t) = mark {
         chart
             .draw_series(LineSeries::new(
                 [(t, 0u64), (t, ytop)],
@@ -261,6 +297,10 @@ where
             ))?
             .label(format!("spec limit = {}", fmt_value(t)))
             .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], THRESHOLD.stroke_width(3)));
+    }
+    if let Some(t) = mark.value().filter(|_| !matches!(mark, LimitMark::Inside(_))) {
+        let area = chart.plotting_area().strip_coord_spec();
+        axis::draw_offscale_x(&area, mark, &axis::offscale_label(t, plot.unit), THRESHOLD, 0.55)?;
     }
     chart
         .configure_series_labels()
@@ -283,6 +323,29 @@ fn draw_empty(
     let grey = BLACK.mix(0.6);
     let style = TextStyle::from((FONT, 18).into_font()).color(&grey);
     root.draw_text(message, &style, (20, (HEIGHT / 2) as i32))?;
+    Ok(())
+}
+
+/// A figure that says something in words: the title, then `lines` (the first one large).
+pub fn draw_message<DB: DrawingBackend>(
+    root: &DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    lines: &[String],
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let style = TextStyle::from((FONT, 24).into_font()).color(&BLACK);
+    root.draw_text(title, &style, (20, 16))?;
+    let (_, h) = root.dim_in_pixel();
+    let mut y = (h / 2) as i32 - 40;
+    for (i, line) in lines.iter().enumerate() {
+        let (size, color) = if i == 0 {
+            (30, BLACK.to_rgba())
+        } else {
+            (18, BLACK.mix(0.6))
+        };
+        let style = TextStyle::from((FONT, size).into_font()).color(&color);
+        root.draw_text(line, &style, (40, y))?;
+        y += size as i32 + 14;
+    }
     Ok(())
 }
 
@@ -324,13 +387,8 @@ pub fn write_scatter_png(
         yhi = yhi.max(y);
     }
     let log_y = ylo > 0.0 && yhi / ylo > 100.0;
-    if let Some(t) = plot
-        .threshold
-        .filter(|t| t.is_finite() && (!log_y || *t > 0.0))
-    {
-        ylo = ylo.min(t);
-        yhi = yhi.max(t);
-    }
+    let mark = axis::place_limit(ylo, yhi, plot.threshold, log_y);
+    (ylo, yhi) = axis::include(ylo, yhi, mark);
     let widen = |lo: f64, hi: f64| {
         if lo == hi {
             let d = if lo == 0.0 { 0.5 } else { 0.05 * lo.abs() };
@@ -358,11 +416,13 @@ pub fn write_scatter_png(
         let c = chart
             .build_cartesian_2d(x, y.log_scale())
             .map_err(draw_err(path))?;
-        draw_scatter_body(c, &pts, log_y, plot, &x_title, &y_title).map_err(draw_err(path))?;
+        draw_scatter_body(c, &pts, log_y, plot, mark, &x_title, &y_title)
+            .map_err(draw_err(path))?;
     } else {
         let y = padded(ylo, yhi, 0.04, false);
         let c = chart.build_cartesian_2d(x, y).map_err(draw_err(path))?;
-        draw_scatter_body(c, &pts, log_y, plot, &x_title, &y_title).map_err(draw_err(path))?;
+        draw_scatter_body(c, &pts, log_y, plot, mark, &x_title, &y_title)
+            .map_err(draw_err(path))?;
     }
     root.present().map_err(draw_err(path))
 }
@@ -372,6 +432,7 @@ fn draw_scatter_body<'a, Y>(
     pts: &[(f64, f64)],
     log_y: bool,
     plot: &ScatterPlot<'_>,
+    mark: LimitMark,
     x_title: &str,
     y_title: &str,
 ) -> DrawResult
@@ -422,7 +483,7 @@ where
         )?
         .label(format!("plants (n = {})", pts.len()))
         .legend(|(x, y)| Circle::new((x + 8, y), 4, POINT.filled()));
-    if let Some(t) = plot.threshold.filter(|v| v.is_finite()) {
+    if let LimitMark::Inside(t) = mark {
         chart
             .draw_series(LineSeries::new(
                 [(xr.start, t), (xr.end, t)],
@@ -430,6 +491,11 @@ where
             ))?
             .label(format!("spec limit = {}", fmt_value(t)))
             .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], THRESHOLD.stroke_width(3)));
+    }
+    if let Some(t) = mark.value().filter(|_| !matches!(mark, LimitMark::Inside(_))) {
+        let area = chart.plotting_area().strip_coord_spec();
+        let label = axis::offscale_label(t, plot.metric_unit);
+        axis::draw_offscale_y(&area, mark, &label, THRESHOLD, 0.5)?;
     }
     chart
         .configure_series_labels()

@@ -37,6 +37,32 @@ pub struct ReportData {
     pub scatters: Vec<Figure>,
     /// Free-form remarks shown under the header (e.g. "merged from 4 shards").
     pub notes: Vec<String>,
+    /// Further sections, rendered by their producers ([`super::uq`]), in order.
+    pub sections: Vec<Section>,
+}
+
+/// A section of the page rendered elsewhere: its anchor, its name in the navigation bar,
+/// where it goes and its HTML (headed by an `<h2 id="{id}">`, text escaped by its producer).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Section {
+    /// The anchor of its `<h2>`.
+    pub id: String,
+    /// Its link text in the navigation bar.
+    pub nav: String,
+    /// Where it goes.
+    pub place: Place,
+    /// The HTML.
+    pub html: String,
+}
+
+/// Where a [`Section`] goes on the page.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Place {
+    /// After the histograms.
+    AfterHistograms,
+    /// After the Spearman sensitivities.
+    #[default]
+    AfterSensitivity,
 }
 
 /// How a campaign ran: the page header.
@@ -56,6 +82,8 @@ pub struct RunInfo {
     pub method: String,
     /// Wall time of the campaign (s; summed over shards after a merge).
     pub wall_time_s: f64,
+    /// Remarks on how it ran (e.g. a sequential run's stopping rule), shown under the header.
+    pub notes: Vec<String>,
 }
 
 /// An embedded figure.
@@ -205,6 +233,7 @@ pub fn render_report(data: &ReportData) -> String {
         &data.histograms,
         "No histograms.",
     );
+    sections(&mut h, data, Place::AfterHistograms);
     figures(
         &mut h,
         "scatters",
@@ -213,11 +242,18 @@ pub fn render_report(data: &ReportData) -> String {
         "No scatter plots (no sensitivity could be computed).",
     );
     sensitivity_section(&mut h, &data.summary.sensitivity);
+    sections(&mut h, data, Place::AfterSensitivity);
     worst_section(&mut h, &data.summary);
     h.push_str("</main>\n");
     h.push_str(SCRIPT);
     h.push_str("\n</body>\n</html>\n");
     h
+}
+
+fn sections(h: &mut String, data: &ReportData, place: Place) {
+    for s in data.sections.iter().filter(|s| s.place == place) {
+        h.push_str(&s.html);
+    }
 }
 
 /// Writes the self-contained report page to `path`.
@@ -268,18 +304,25 @@ fn header(h: &mut String, data: &ReportData) {
         );
     }
     h.push_str("</dl>\n");
-    if !data.notes.is_empty() {
+    if !data.notes.is_empty() || !d.notes.is_empty() {
         h.push_str("<ul class=\"notes\">\n");
-        for n in &data.notes {
+        for n in d.notes.iter().chain(&data.notes) {
             let _ = writeln!(h, "<li>{}</li>", escape(n));
         }
         h.push_str("</ul>\n");
     }
+    h.push_str("<nav><a href=\"#summary\">Summary</a><a href=\"#histograms\">Histograms</a>");
+    let link = |h: &mut String, place: Place| {
+        for s in data.sections.iter().filter(|s| s.place == place) {
+            let _ = write!(h, "<a href=\"#{}\">{}</a>", escape(&s.id), escape(&s.nav));
+        }
+    };
+    link(h, Place::AfterHistograms);
     h.push_str(
-        "<nav><a href=\"#summary\">Summary</a><a href=\"#histograms\">Histograms</a>\
-         <a href=\"#scatters\">Influential parameters</a><a href=\"#sensitivity\">Sensitivity</a>\
-         <a href=\"#worst\">Worst plants</a></nav>\n</header>\n",
+        "<a href=\"#scatters\">Influential parameters</a><a href=\"#sensitivity\">Sensitivity</a>",
     );
+    link(h, Place::AfterSensitivity);
+    h.push_str("<a href=\"#worst\">Worst plants</a></nav>\n</header>\n");
 }
 
 fn format_duration(s: f64) -> String {
@@ -625,6 +668,12 @@ mod tests {
                 caption: "c<d".into(),
                 png: vec![1, 2, 3],
             }],
+            sections: vec![Section {
+                id: "extra".into(),
+                nav: "Extra & more".into(),
+                place: Place::AfterHistograms,
+                html: "<h2 id=\"extra\">Extra</h2>\n".into(),
+            }],
             ..Default::default()
         };
         let page = render_report(&data);
@@ -635,5 +684,8 @@ mod tests {
         assert!(page.contains("49.0 % – 94.3 %"));
         assert!(!page.contains("http://") && !page.contains("https://"));
         assert_eq!(page.matches("<img ").count(), 1);
+        assert!(page.contains("<a href=\"#extra\">Extra &amp; more</a>"));
+        let (hist, extra) = (page.find("id=\"histograms\"").unwrap(), page.find("id=\"extra\"").unwrap());
+        assert!(hist < extra && extra < page.find("id=\"scatters\"").unwrap(), "section placed after the histograms");
     }
 }

@@ -6,7 +6,7 @@
 //! run and a merge of shards.
 
 use crate::metric::MetricColumn;
-use crate::stats::{wilson_interval, MetricSummary, Sensitivity};
+use crate::stats::{wilson_interval, MetricSummary, PartialRank, Sensitivity};
 use serde::{Deserialize, Serialize};
 
 /// `summary.json`.
@@ -30,6 +30,13 @@ pub struct Summary {
     /// Spearman rank correlation of every sampled parameter with every metric column,
     /// grouped by metric column and ranked by |ρ| ([`crate::stats::rank_parameters`]).
     pub sensitivity: Vec<Sensitivity>,
+    /// Plants the PRCC are computed over (the first ones of a larger output).
+    #[serde(default)]
+    pub prcc_plants: usize,
+    /// Partial rank correlation of every sampled parameter with every metric column, grouped
+    /// and ranked like `sensitivity` ([`crate::stats::prcc()`]).
+    #[serde(default)]
+    pub prcc: Vec<PartialRank>,
 }
 
 /// The headline numbers of a campaign.

@@ -5,6 +5,7 @@ pub mod bench;
 pub mod merge;
 pub mod replay;
 pub mod run;
+pub mod sensitivity;
 pub mod simulate;
 pub mod validate;
 

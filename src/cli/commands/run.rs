@@ -2,6 +2,7 @@
 
 use super::select_backend;
 use crate::campaign::engine::{self, RunOptions};
+use crate::campaign::sequential::{self, Rule};
 use crate::campaign::shard::{self, Shard, ShardSource};
 use crate::campaign::Campaign;
 use crate::cli::args::RunArgs;
@@ -16,15 +17,35 @@ pub fn resolve_shard(flag: Option<&str>) -> Result<(Shard, ShardSource), CliErro
     shard::resolve(flag, env).map_err(CliError::BadInput)
 }
 
-/// Runs the command.
-pub fn run(a: RunArgs) -> Result<(), CliError> {
+/// The `--set` list of `a` for a campaign of `plants` plants (`--plants` when `None`), in
+/// the order `run --plants N --seed S` gives it (the resolved scenario, and so its hash,
+/// depends on that order).
+fn campaign_sets(a: &RunArgs, plants: Option<usize>) -> Vec<String> {
     let mut sets = a.scenario.sets.clone();
-    if let Some(n) = a.plants {
+    if let Some(n) = plants.or(a.plants) {
         sets.push(format!("sampling.plants={n}"));
     }
     if let Some(s) = a.seed {
         sets.push(format!("sampling.seed={s}"));
     }
+    sets
+}
+
+/// The stopping rule of `--target-halfwidth` or `--demonstrate`, checked.
+fn rule(a: &RunArgs) -> Result<Option<Rule>, CliError> {
+    let rule = match (a.target_halfwidth, a.demonstrate) {
+        (Some(h), _) => Some(Rule::HalfWidth(h)),
+        (None, Some(p)) => Some(Rule::Demonstrate(p)),
+        (None, None) => None,
+    };
+    if let Some(r) = rule {
+        sequential::check_value(r)?;
+    }
+    Ok(rule)
+}
+
+/// Runs the command.
+pub fn run(a: RunArgs) -> Result<(), CliError> {
     if a.chunk == Some(0) {
         return Err(CliError::BadInput("--chunk: must be at least 1".into()));
     }
@@ -33,8 +54,25 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
             "--force and --resume exclude each other".into(),
         ));
     }
+    let rule = rule(&a)?;
     let (shard, source) = resolve_shard(a.shard.as_deref())?;
-    let campaign = Campaign::load(&a.scenario.scenario, &sets)?;
+    let plants = match rule {
+        Some(Rule::Demonstrate(p)) => Some(sequential::demonstration_plants(p)),
+        _ => None,
+    };
+    let campaign = Campaign::load(&a.scenario.scenario, &campaign_sets(&a, plants))?;
+    let opts = RunOptions {
+        out: a.out.clone(),
+        shard,
+        force: a.force,
+        resume: a.resume,
+        chunk: a.chunk,
+        progress: true,
+    };
+    if let Some(r) = rule {
+        // Refuse before the backend starts (and before the output is touched).
+        sequential::check_campaign(&campaign, &opts, r)?;
+    }
     let backend = select_backend(&a.backend)?;
     let n = campaign.plan.plants();
     let range = shard.range(n);
@@ -57,18 +95,15 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
         backend.precision().name(),
         backend.device()
     );
-    let report = engine::run(
-        &campaign,
-        backend.as_ref(),
-        &RunOptions {
-            out: a.out.clone(),
-            shard,
-            force: a.force,
-            resume: a.resume,
-            chunk: a.chunk,
-            progress: true,
-        },
-    )?;
+    if let Some(r) = rule {
+        return run_sequential(&a, &campaign, backend.as_ref(), &opts, r);
+    }
+    let report = engine::run(&campaign, backend.as_ref(), &opts)?;
+    print_report(&report);
+    Ok(())
+}
+
+fn print_report(report: &engine::RunReport) {
     if report.already_complete {
         println!("{}: already complete, nothing to do", report.out.display());
     } else {
@@ -82,7 +117,31 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
     }
     print_headline(&report.aggregated);
     println!("wrote {}", report.out.display());
-    Ok(())
+}
+
+/// `--target-halfwidth` / `--demonstrate`: the sequential run; a failed demonstration is a
+/// failed check (exit 1) once its output is written.
+fn run_sequential(
+    a: &RunArgs,
+    campaign: &Campaign,
+    backend: &dyn crate::backend::Backend,
+    opts: &RunOptions,
+    r: Rule,
+) -> Result<(), CliError> {
+    let resized = |n: usize| Campaign::load(&a.scenario.scenario, &campaign_sets(a, Some(n)));
+    let rep = sequential::run(campaign, &resized, backend, opts, r)?;
+    eprintln!();
+    print_report(&rep.run);
+    println!("  {}", rep.stopping.sentence());
+    match (&rep.stopping.first_failure, r) {
+        (Some(f), Rule::Demonstrate(p)) => Err(CliError::Failed(format!(
+            "not demonstrated: plant {} fails ({}), so a pass probability ≥ {p} is not shown at 95 % (output written to {})",
+            f.plant,
+            f.why,
+            rep.run.out.display()
+        ))),
+        _ => Ok(()),
+    }
 }
 
 /// Prints the pass rate and divergence count.

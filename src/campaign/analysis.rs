@@ -1,0 +1,646 @@
+//! The analyses of a campaign beyond its summary statistics, computed by the aggregation
+//! from the columns of `plants.csv` (so a merge of shards gives the same numbers):
+//!
+//! - **PRCC** ([`crate::stats::prcc()`]) of every parameter with every metric column, over
+//!   the first [`PRCC_MAX_PLANTS`] plants (a prefix: for `sobol` a balanced point set, for
+//!   `random` a random sample; a strided subsample of Sobol points would not be), into
+//!   `summary.json` and tornado charts;
+//! - **Sobol' indices** of a whole `saltelli` campaign ([`crate::stats::sobol`]) for every
+//!   metric column and for the pass indicator, into `sobol.json` and bar charts. A diverged
+//!   plant has no metrics, so every metric's indices are undefined when one diverged — they
+//!   are reported as such, with the plants. Dropping the diverged plants' base rows would
+//!   estimate the indices of a different, conditioned population. The pass indicator is
+//!   defined for every plant (a diverged plant fails) and keeps its indices;
+//! - **exceedance curves** with their DKW band, one figure per metric (per column when the
+//!   joints' spec limits differ);
+//! - a **scatter-plot matrix** of the four parameters with the most influence on pass/fail
+//!   (their ST for a `saltelli` campaign, else |PRCC| with the pass indicator, else the
+//!   largest |PRCC| over the bounded metrics), plants coloured by pass/fail.
+//!
+//! Figures are drawn into a scratch directory of the stage, read back and removed; the
+//! report sections come from [`crate::report::uq`]. Memory: one column at a time, except
+//! the PRCC (8 bytes × (parameters + 2) × min(plants, [`PRCC_MAX_PLANTS`]) and the ranks).
+
+use super::error::{encode_err, file_err, io, CampaignError};
+use super::saltelli::{self, Block};
+use super::spec::Spec;
+use super::Campaign;
+use crate::metric::{Metric, MetricColumn};
+use crate::report::html::{Figure, Section};
+use crate::report::output::Staged;
+use crate::report::summary::{PassRate, SpecThreshold};
+use crate::report::uq::{self, PrccInfo, SobolFile, SobolOutput, SobolParam};
+use crate::report::uqplot::{self, Bar, BarFigure, BarPanel, BarRow, Curve, ExceedancePlot};
+use crate::scenario::schema;
+use crate::stats::exceedance::{dkw_epsilon, exceedance_curve, exceeding};
+use crate::stats::sobol::{self, Bootstrap, DesignOutputs};
+use crate::stats::{prcc, PartialRank, Sensitivity};
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+/// PRCC use at most this many plants (the first ones).
+pub const PRCC_MAX_PLANTS: usize = 1 << 17;
+/// Points per exceedance curve (the tail kept in full).
+const CURVE_POINTS: usize = 2000;
+/// Plants drawn in the scatter-plot matrix (the first ones).
+const MATRIX_POINTS: usize = 2000;
+/// Parameters in the scatter-plot matrix.
+const MATRIX_PARAMS: usize = 4;
+/// Parameters per panel of a bar chart.
+const BAR_ROWS: usize = 10;
+/// Diverged plants named per undefined output.
+const NAMED: usize = 20;
+/// The file of a `saltelli` campaign's indices.
+pub const SOBOL_FILE: &str = "sobol.json";
+const SCRATCH: &str = ".uq";
+const TAG_BOOTSTRAP_SEED: u64 = 0xb007;
+
+/// The numeric columns of the rows being aggregated, in plant order.
+pub trait ColumnSource {
+    /// Sampled parameter `p` (in the order of the campaign's columns).
+    fn param(&self, p: usize) -> Result<Vec<f64>, CampaignError>;
+    /// Metric column `c` (NaN where blank).
+    fn metric(&self, c: MetricColumn) -> Result<Vec<f64>, CampaignError>;
+}
+
+/// What the analyses add to the summary and the report.
+pub struct Analysis {
+    /// PRCC, grouped by metric and ranked by |PRCC|.
+    pub prcc: Vec<PartialRank>,
+    /// Plants they are computed over.
+    pub prcc_plants: usize,
+    /// Report sections.
+    pub sections: Vec<Section>,
+    /// Report notes.
+    pub notes: Vec<String>,
+}
+
+/// Runs every analysis (module docs) over the rows of plants `range`; writes `sobol.json`
+/// into `stage` for a whole `saltelli` campaign.
+pub fn analyse(
+    stage: &Staged,
+    cols: &dyn ColumnSource,
+    c: &Campaign,
+    range: &Range<usize>,
+    spearman: &[Sensitivity],
+) -> Result<Analysis, CampaignError> {
+    let scratch = stage.path(SCRATCH);
+    std::fs::create_dir_all(&scratch).map_err(io(&scratch))?;
+    let names = c.plan.columns();
+    let spec = c.plan.spec();
+    let n = range.len();
+    let pass = pass_column(cols, spec, n)?;
+    let (prcc, prcc_plants) = prcc_all(cols, &names, n)?;
+    let mut sections = vec![exceedance(&scratch, cols, spec, n)?];
+    let mut notes = Vec::new();
+    let mut sobol_file = None;
+    if let Some(base) = c.plan.saltelli_base() {
+        if range.start == 0 && range.end == c.plan.plants() {
+            let file = sobol_all(cols, c, base, pass.as_deref())?;
+            let sp = stage.path(SOBOL_FILE);
+            let text = serde_json::to_string_pretty(&file).map_err(encode_err(SOBOL_FILE))?;
+            std::fs::write(&sp, text + "\n").map_err(io(&sp))?;
+            let figs = sobol_figures(&scratch, &file)?;
+            sections.push(uq::sobol_section(&file, &figs));
+            sobol_file = Some(file);
+        } else {
+            notes.push("Sobol' indices need the whole Saltelli design: merge the shards (`edfj-mc merge`) for sobol.json.".into());
+        }
+        notes.push("A Saltelli design's plants are not independent (an AB_i row shares all but one parameter with its A row): the statistics are unbiased, but the pass rate's interval, which assumes independent plants, is too narrow; see the Sobol' section for the pass rate over block A.".into());
+    }
+    let rows = prcc_plants;
+    let threshold = crate::stats::prcc::significance95(rows, names.len());
+    let info = PrccInfo {
+        rows,
+        plants: n,
+        threshold,
+    };
+    let tornado = tornado_figures(&scratch, &prcc, spearman, threshold)?;
+    sections.push(uq::prcc_section(&prcc, spearman, &info, &tornado));
+    sections.push(matrix(&scratch, cols, c, pass.as_deref(), &prcc, sobol_file.as_ref())?);
+    std::fs::remove_dir_all(&scratch).map_err(io(&scratch))?;
+    Ok(Analysis {
+        prcc,
+        prcc_plants,
+        sections,
+        notes,
+    })
+}
+
+/// The pass indicator of every plant, recomputed from the metric columns and the spec
+/// exactly as [`Spec::passes_columns`] does (NaN — a diverged plant — fails); `None`
+/// without a spec.
+fn pass_column(
+    cols: &dyn ColumnSource,
+    spec: &Spec,
+    n: usize,
+) -> Result<Option<Vec<bool>>, CampaignError> {
+    if spec.is_empty() {
+        return Ok(None);
+    }
+    // A diverged plant's metric cells are all blank (NaN).
+    let mut pass = vec![true; n];
+    let mut blank = vec![0usize; n];
+    for col in MetricColumn::all() {
+        let v = cols.metric(col)?;
+        for (k, x) in v.iter().enumerate() {
+            blank[k] += usize::from(x.is_nan());
+            if let Some(l) = spec.limit_of(col) {
+                pass[k] &= *x <= l;
+            }
+        }
+    }
+    let diverged = |k: usize| blank[k] == MetricColumn::COUNT;
+    Ok(Some((0..n).map(|k| pass[k] && !diverged(k)).collect()))
+}
+
+fn prefix(v: Vec<f64>, rows: usize) -> Vec<f64> {
+    let mut v = v;
+    v.truncate(rows);
+    v
+}
+
+/// PRCC of every parameter with every metric column over the first [`PRCC_MAX_PLANTS`].
+fn prcc_all(
+    cols: &dyn ColumnSource,
+    names: &[String],
+    n: usize,
+) -> Result<(Vec<PartialRank>, usize), CampaignError> {
+    let rows = n.min(PRCC_MAX_PLANTS);
+    let xs: Vec<Vec<f64>> = (0..names.len())
+        .map(|p| cols.param(p).map(|v| prefix(v, rows)))
+        .collect::<Result<_, _>>()?;
+    let px: Vec<(&str, &[f64])> = names
+        .iter()
+        .map(String::as_str)
+        .zip(xs.iter().map(Vec::as_slice))
+        .collect();
+    let mut out = Vec::new();
+    for col in MetricColumn::all() {
+        let y = prefix(cols.metric(col)?, rows);
+        let name = col.to_string();
+        out.extend(prcc(&px, &[(name.as_str(), &y)]));
+    }
+    Ok((out, rows))
+}
+
+/// A figure of the report, re-encoded small first ([`crate::report::pngopt`]).
+fn read_figure(path: &Path, title: &str, caption: &str) -> Result<Figure, CampaignError> {
+    crate::report::pngopt::recompress(path).map_err(io(path))?;
+    Figure::from_png_file(title, caption, path).map_err(io(path))
+}
+
+fn unit_suffix(unit: &str) -> String {
+    if unit.is_empty() {
+        String::new()
+    } else {
+        format!(" {unit}")
+    }
+}
+
+/// Exceedance figures: one per metric, or one per column where the joints' limits differ.
+fn exceedance(
+    dir: &Path,
+    cols: &dyn ColumnSource,
+    spec: &Spec,
+    n: usize,
+) -> Result<Section, CampaignError> {
+    let mut figs = Vec::new();
+    for m in Metric::ALL {
+        let columns: Vec<MetricColumn> = m.columns().collect();
+        let limits: Vec<Option<f64>> = columns.iter().map(|c| spec.limit_of(*c)).collect();
+        let groups: Vec<Vec<MetricColumn>> = if limits.windows(2).all(|w| w[0] == w[1]) {
+            vec![columns]
+        } else {
+            columns.into_iter().map(|c| vec![c]).collect()
+        };
+        for g in groups {
+            figs.push(exceedance_figure(dir, cols, spec, m, &g, n)?);
+        }
+    }
+    Ok(uq::exceedance_section(&figs, n, dkw_epsilon(n.max(1), 0.95)))
+}
+
+fn exceedance_figure(
+    dir: &Path,
+    cols: &dyn ColumnSource,
+    spec: &Spec,
+    m: Metric,
+    group: &[MetricColumn],
+    n: usize,
+) -> Result<Figure, CampaignError> {
+    let limit = spec.limit_of(group[0]);
+    let unit = m.unit();
+    let (mut curves, mut remarks) = (Vec::new(), Vec::new());
+    for col in group {
+        let v = cols.metric(*col)?;
+        let points = exceedance_curve(&v, CURVE_POINTS);
+        let finite = v.iter().filter(|x| x.is_finite()).count();
+        let who = format!("joint {}", col.joint);
+        if points.len() == 1 {
+            remarks.push(format!("{who}: all {finite} plants: {}{}", crate::report::number::fmt_value(points[0].x), unit_suffix(unit)));
+            continue;
+        }
+        if points.is_empty() {
+            remarks.push(format!("{who}: no finite values"));
+            continue;
+        }
+        let label = match limit {
+            Some(l) => {
+                let e = exceeding(&v, l);
+                format!(
+                    "{who}: {} of {} over the limit, 95 % [{}, {}] %",
+                    e.over,
+                    e.n,
+                    crate::report::number::fmt_value(100.0 * e.interval.0),
+                    crate::report::number::fmt_value(100.0 * e.interval.1)
+                )
+            }
+            None => format!("{who} (n = {finite})"),
+        };
+        curves.push(Curve {
+            label,
+            points,
+            epsilon: dkw_epsilon(finite, 0.95),
+            color: uqplot::JOINT[(col.joint - 1) % 3],
+        });
+    }
+    let name = if group.len() == 1 {
+        group[0].to_string()
+    } else {
+        m.name().to_string()
+    };
+    let title = format!("{name}: exceedance, 1 − ECDF with DKW 95 % band");
+    let path = dir.join(format!("exceedance-{name}.png"));
+    uqplot::write_exceedance_png(
+        &path,
+        &ExceedancePlot {
+            title: &title,
+            quantity: &m.quantity(),
+            unit,
+            curves,
+            remarks,
+            limit,
+            p_floor: 0.5 / n.max(1) as f64,
+        },
+    )
+    .map_err(file_err(&path))?;
+    let caption = match limit {
+        Some(l) => format!("spec limit {}{}", crate::report::number::fmt_value(l), unit_suffix(unit)),
+        None => "no spec limit on this metric".into(),
+    };
+    read_figure(&path, &title, &caption)
+}
+
+/// The indices of every metric column and of the pass indicator of a whole design.
+fn sobol_all(
+    cols: &dyn ColumnSource,
+    c: &Campaign,
+    base: usize,
+    pass: Option<&[bool]>,
+) -> Result<SobolFile, CampaignError> {
+    let names = c.plan.columns();
+    let d = names.len();
+    let boot = Bootstrap {
+        replicates: sobol::DEFAULT_REPLICATES,
+        seed: crate::stats::hash::hash4(c.plan.seed(), TAG_BOOTSTRAP_SEED, 0, 0),
+        confidence: 0.95,
+    };
+    let mut outputs = Vec::new();
+    for col in MetricColumn::all() {
+        let y = cols.metric(col)?;
+        outputs.push(sobol_output(&col.to_string(), col.unit(), &y, base, &names, &boot));
+    }
+    let mut pass_rate_a = None;
+    if let Some(p) = pass {
+        let y: Vec<f64> = p.iter().map(|&b| f64::from(u8::from(b))).collect();
+        outputs.push(sobol_output("pass", "", &y, base, &names, &boot));
+        let passes = (0..base)
+            .filter(|&j| p[saltelli::plant_of(j, Block::A, d)])
+            .count();
+        pass_rate_a = Some(PassRate::new(thresholds(c.plan.spec()), passes, base));
+    }
+    Ok(SobolFile {
+        scenario_sha256: c.hash.clone(),
+        method: c.plan.method().as_str().into(),
+        base,
+        plants: c.plan.plants(),
+        parameters: names,
+        estimators: uq::Estimators::default(),
+        bootstrap: boot,
+        pass_rate_a,
+        outputs,
+    })
+}
+
+fn thresholds(spec: &Spec) -> Vec<SpecThreshold> {
+    spec.thresholds()
+        .iter()
+        .map(|t| SpecThreshold {
+            key: t.key(),
+            limit: t.limit,
+            unit: t.metric.unit().into(),
+        })
+        .collect()
+}
+
+/// One output's indices from its column `y` (plant order) of a design of `base` rows.
+fn sobol_output(
+    name: &str,
+    unit: &str,
+    y: &[f64],
+    base: usize,
+    params: &[String],
+    boot: &Bootstrap,
+) -> SobolOutput {
+    let d = params.len();
+    let block = |b: Block| -> Vec<f64> {
+        (0..base)
+            .map(|j| y[saltelli::plant_of(j, b, d)])
+            .collect()
+    };
+    let (a, b) = (block(Block::A), block(Block::B));
+    let ab: Vec<Vec<f64>> = (0..d).map(|i| block(Block::AB(i))).collect();
+    let diverged: Vec<usize> = (0..y.len()).filter(|&k| y[k].is_nan()).collect();
+    let mut out = SobolOutput {
+        output: name.into(),
+        unit: unit.into(),
+        undefined: None,
+        diverged_plants: diverged.iter().copied().take(NAMED).collect(),
+        mean: None,
+        variance: None,
+        sum_s1: None,
+        sum_s1_interval: None,
+        replicates_used: None,
+        indices: Vec::new(),
+    };
+    match sobol::sobol_indices(&DesignOutputs { a: &a, b: &b, ab: &ab }, boot) {
+        Ok(s) => {
+            out.mean = Some(s.mean);
+            out.variance = Some(s.variance);
+            out.sum_s1 = Some(s.sum_s1);
+            out.sum_s1_interval = Some(s.sum_s1_interval);
+            out.replicates_used = Some(s.replicates_used);
+            out.indices = params
+                .iter()
+                .zip(s.indices)
+                .map(|(p, x)| SobolParam {
+                    parameter: p.clone(),
+                    s1: x.s1,
+                    s1_interval: x.s1_interval,
+                    st: x.st,
+                    st_interval: x.st_interval,
+                })
+                .collect();
+        }
+        Err(sobol::Undefined::NonFinite(_)) => {
+            out.undefined = Some(format!(
+                "{} plants diverged (no metrics){}: the indices of a metric need every plant of the design, and dropping their base rows would describe a conditioned population; the pass indicator keeps its indices",
+                diverged.len(),
+                if diverged.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        ", plants {}",
+                        diverged.iter().take(NAMED).map(|k| k.to_string()).collect::<Vec<_>>().join(", ")
+                    )
+                }
+            ));
+        }
+        Err(e) => out.undefined = Some(e.to_string()),
+    }
+    out
+}
+
+fn sobol_panel(title: String, o: &SobolOutput) -> BarPanel {
+    let mut rows: Vec<&SobolParam> = o.indices.iter().collect();
+    rows.sort_by(|a, b| b.st.total_cmp(&a.st));
+    let rows = rows
+        .into_iter()
+        .take(BAR_ROWS)
+        .map(|p| BarRow {
+            label: p.parameter.clone(),
+            bars: vec![
+                Bar {
+                    value: p.s1,
+                    interval: Some(p.s1_interval),
+                    color: uqplot::BLUE,
+                },
+                Bar {
+                    value: p.st,
+                    interval: Some(p.st_interval),
+                    color: uqplot::ORANGE,
+                },
+            ],
+            marker: None,
+        })
+        .collect();
+    BarPanel {
+        title,
+        rows,
+        band: None,
+        message: o.undefined.clone().unwrap_or_default(),
+    }
+}
+
+/// Bar charts: the pass indicator, then one figure per metric (a panel per joint).
+fn sobol_figures(dir: &Path, file: &SobolFile) -> Result<Vec<Figure>, CampaignError> {
+    let legend = vec![
+        ("first order S_i".to_string(), uqplot::BLUE, false),
+        ("total ST_i (whiskers: 95 % bootstrap intervals)".to_string(), uqplot::ORANGE, false),
+    ];
+    let find = |name: &str| file.outputs.iter().find(|o| o.output == name);
+    let mut groups: Vec<(String, Vec<&SobolOutput>)> = Vec::new();
+    if let Some(p) = find("pass") {
+        groups.push(("pass".into(), vec![p]));
+    }
+    for m in Metric::ALL {
+        let outs: Vec<&SobolOutput> = m.columns().filter_map(|c| find(&c.to_string())).collect();
+        groups.push((m.name().into(), outs));
+    }
+    let mut figs = Vec::new();
+    for (name, outs) in groups {
+        let panels: Vec<BarPanel> = outs
+            .iter()
+            .map(|o| sobol_panel(o.output.clone(), o))
+            .collect();
+        if panels.iter().all(|p| p.rows.is_empty()) {
+            continue;
+        }
+        let title = format!("Sobol' indices of {name} (top {BAR_ROWS} parameters by ST)");
+        let path = dir.join(format!("sobol-{name}.png"));
+        let fig = BarFigure {
+            title: &title,
+            x_desc: "fraction of the output's variance",
+            x_range: -0.1..1.05,
+            legend: legend.clone(),
+        };
+        uqplot::write_bar_panels(&path, &fig, &panels).map_err(file_err(&path))?;
+        figs.push(read_figure(&path, &title, "")?);
+    }
+    Ok(figs)
+}
+
+/// Tornado charts of the PRCC: one figure per metric, a panel per joint.
+fn tornado_figures(
+    dir: &Path,
+    prcc: &[PartialRank],
+    spearman: &[Sensitivity],
+    threshold: f64,
+) -> Result<Vec<Figure>, CampaignError> {
+    let legend = vec![
+        ("PRCC > 0".to_string(), uqplot::BLUE, false),
+        ("PRCC < 0".to_string(), uqplot::RED, false),
+        ("Spearman ρ".to_string(), plotters::style::BLACK, true),
+        ("not significant (95 %)".to_string(), plotters::style::RGBColor(235, 235, 235), false),
+    ];
+    let mut figs = Vec::new();
+    for m in Metric::ALL {
+        let panels: Vec<BarPanel> = m
+            .columns()
+            .map(|col| {
+                let name = col.to_string();
+                let rows = prcc
+                    .iter()
+                    .filter(|p| p.metric == name)
+                    .take(BAR_ROWS)
+                    .map(|p| BarRow {
+                        label: p.parameter.clone(),
+                        bars: vec![Bar {
+                            value: p.prcc,
+                            interval: None,
+                            color: if p.prcc < 0.0 { uqplot::RED } else { uqplot::BLUE },
+                        }],
+                        marker: spearman
+                            .iter()
+                            .find(|s| s.metric == name && s.parameter == p.parameter)
+                            .map(|s| s.rho),
+                    })
+                    .collect();
+                BarPanel {
+                    title: name,
+                    rows,
+                    band: Some(threshold),
+                    message: "no PRCC: the metric is constant or undefined".into(),
+                }
+            })
+            .collect();
+        if panels.iter().all(|p| p.rows.is_empty()) {
+            continue;
+        }
+        let title = format!("PRCC of {} (top {BAR_ROWS} parameters by |PRCC|)", m.name());
+        let path = dir.join(format!("prcc-{}.png", m.name()));
+        let fig = BarFigure {
+            title: &title,
+            x_desc: "PRCC",
+            x_range: -1.05..1.05,
+            legend: legend.clone(),
+        };
+        uqplot::write_bar_panels(&path, &fig, &panels).map_err(file_err(&path))?;
+        figs.push(read_figure(&path, &title, "")?);
+    }
+    Ok(figs)
+}
+
+/// The four parameters with the most influence on pass/fail, and how they were chosen.
+fn influential(
+    cols: &dyn ColumnSource,
+    c: &Campaign,
+    pass: Option<&[bool]>,
+    prcc_metrics: &[PartialRank],
+    sobol: Option<&SobolFile>,
+) -> Result<(Vec<usize>, String), CampaignError> {
+    let names = c.plan.columns();
+    let mut score = vec![f64::NEG_INFINITY; names.len()];
+    let how;
+    let pass_sobol = sobol.and_then(|f| f.outputs.iter().find(|o| o.output == "pass" && o.undefined.is_none()));
+    let both = pass.is_some_and(|p| p.iter().any(|&x| x) && p.iter().any(|&x| !x));
+    if let Some(o) = pass_sobol {
+        for (i, p) in o.indices.iter().enumerate() {
+            score[i] = p.st;
+        }
+        how = "the largest total Sobol' indices ST of the pass indicator".to_string();
+    } else if let (true, Some(p)) = (both, pass) {
+        let rows = p.len().min(PRCC_MAX_PLANTS);
+        let y: Vec<f64> = p[..rows].iter().map(|&b| f64::from(u8::from(b))).collect();
+        let xs: Vec<Vec<f64>> = (0..names.len())
+            .map(|i| cols.param(i).map(|v| prefix(v, rows)))
+            .collect::<Result<_, _>>()?;
+        let px: Vec<(&str, &[f64])> = names.iter().map(String::as_str).zip(xs.iter().map(Vec::as_slice)).collect();
+        for r in prcc(&px, &[("pass", &y)]) {
+            if let Some(i) = names.iter().position(|n| *n == r.parameter) {
+                score[i] = r.prcc.abs();
+            }
+        }
+        how = "the largest |PRCC| with the pass indicator".to_string();
+    } else {
+        let spec = c.plan.spec();
+        for r in prcc_metrics {
+            let bounded = MetricColumn::parse(&r.metric).is_some_and(|m| spec.is_empty() || spec.limit_of(m).is_some());
+            if let (true, Some(i)) = (bounded, names.iter().position(|n| *n == r.parameter)) {
+                score[i] = score[i].max(r.prcc.abs());
+            }
+        }
+        how = if spec.is_empty() {
+            "the largest |PRCC| over the metrics (no [spec]: every plant that did not diverge passes)".to_string()
+        } else {
+            "the largest |PRCC| over the metrics the spec bounds (every plant passes, or every plant fails)".to_string()
+        };
+    }
+    let mut order: Vec<usize> = (0..names.len()).filter(|&i| score[i].is_finite()).collect();
+    order.sort_by(|&a, &b| score[b].total_cmp(&score[a]).then(a.cmp(&b)));
+    if order.is_empty() {
+        order = (0..names.len()).collect();
+    }
+    order.truncate(MATRIX_PARAMS);
+    Ok((order, how))
+}
+
+fn matrix(
+    dir: &Path,
+    cols: &dyn ColumnSource,
+    c: &Campaign,
+    pass: Option<&[bool]>,
+    prcc_metrics: &[PartialRank],
+    sobol: Option<&SobolFile>,
+) -> Result<Section, CampaignError> {
+    let (chosen, how) = influential(cols, c, pass, prcc_metrics, sobol)?;
+    let names = c.plan.columns();
+    if chosen.is_empty() {
+        return Ok(uq::matrix_section(None, "No sampled parameters."));
+    }
+    let columns: Vec<Vec<f64>> = chosen
+        .iter()
+        .map(|&i| cols.param(i).map(|v| prefix(v, MATRIX_POINTS)))
+        .collect::<Result<_, _>>()?;
+    let shown = columns[0].len();
+    let pass_shown: Vec<bool> = match pass {
+        Some(p) => p[..shown].to_vec(),
+        None => {
+            let v = cols.metric(MetricColumn::all().next().expect("a metric"))?;
+            v[..shown].iter().map(|x| !x.is_nan()).collect()
+        }
+    };
+    let path: PathBuf = dir.join("matrix.png");
+    let title = "Most influential parameters on pass/fail".to_string();
+    uqplot::write_scatter_matrix_png(
+        &path,
+        &uqplot::MatrixPlot {
+            title: &title,
+            names: chosen
+                .iter()
+                .map(|&i| (names[i].clone(), schema::column_unit(&names[i]).to_string()))
+                .collect(),
+            columns,
+            pass: pass_shown,
+        },
+    )
+    .map_err(file_err(&path))?;
+    let caption = format!("the first {shown} plants; green: pass, red: fail (a diverged plant fails)");
+    let fig = read_figure(&path, &title, &caption)?;
+    let text = format!(
+        "The {} parameters with {how}, pairwise, over the first {shown} plants; the diagonal shows each parameter's distribution among passing and failing plants.",
+        chosen.len()
+    );
+    Ok(uq::matrix_section(Some(fig), &text))
+}
