@@ -27,15 +27,26 @@ fn analytic() -> ([f64; 3], [f64; 3]) {
 fn ishigami_indices_match_the_analytic_values() {
     let (s1, st) = analytic();
     // The figures, to the digits given.
-    for (got, want) in s1.iter().chain(&st).zip([0.3139, 0.4424, 0.0, 0.5576, 0.4424, 0.2437]) {
-        assert!((got - want).abs() < 5e-5, "analytic {got} vs the issue's {want}");
+    for (got, want) in s1
+        .iter()
+        .chain(&st)
+        .zip([0.3139, 0.4424, 0.0, 0.5576, 0.4424, 0.2437])
+    {
+        assert!(
+            (got - want).abs() < 5e-5,
+            "analytic {got} vs the issue's {want}"
+        );
     }
     let (n, d) = (1usize << 14, 3);
     let plants = n * saltelli::group(d);
     let sampler = Sampler::new(Method::Saltelli, 2024, plants, d).unwrap();
     let y: Vec<f64> = (0..plants)
         .map(|k| {
-            let x: Vec<f64> = sampler.point(k).iter().map(|u| -PI + 2.0 * PI * u).collect();
+            let x: Vec<f64> = sampler
+                .point(k)
+                .iter()
+                .map(|u| -PI + 2.0 * PI * u)
+                .collect();
             ishigami(&x)
         })
         .collect();
@@ -47,7 +58,15 @@ fn ishigami_indices_match_the_analytic_values() {
         seed: 7,
         confidence: 0.95,
     };
-    let r = sobol_indices(&DesignOutputs { a: &a, b: &b, ab: &ab }, &boot).unwrap();
+    let r = sobol_indices(
+        &DesignOutputs {
+            a: &a,
+            b: &b,
+            ab: &ab,
+        },
+        &boot,
+    )
+    .unwrap();
     for i in 0..d {
         let x = &r.indices[i];
         eprintln!(
@@ -62,8 +81,20 @@ fn ishigami_indices_match_the_analytic_values() {
             x.st_interval[1],
             st[i]
         );
-        assert!((x.s1 - s1[i]).abs() <= 0.02, "S1 of x{}: {} vs {}", i + 1, x.s1, s1[i]);
-        assert!((x.st - st[i]).abs() <= 0.02, "ST of x{}: {} vs {}", i + 1, x.st, st[i]);
+        assert!(
+            (x.s1 - s1[i]).abs() <= 0.02,
+            "S1 of x{}: {} vs {}",
+            i + 1,
+            x.s1,
+            s1[i]
+        );
+        assert!(
+            (x.st - st[i]).abs() <= 0.02,
+            "ST of x{}: {} vs {}",
+            i + 1,
+            x.st,
+            st[i]
+        );
         assert!(
             x.s1_interval[0] <= s1[i] && s1[i] <= x.s1_interval[1],
             "S1 of x{}: {:?} does not cover {}",
@@ -101,7 +132,10 @@ fn the_design_is_built_from_one_sobol_base() {
         let a = salt.point(saltelli::plant_of(j, Block::A, d));
         let b = salt.point(saltelli::plant_of(j, Block::B, d));
         assert_eq!(a, sobol.point(j), "A_{j} is sobol point {j}");
-        assert!(a.iter().zip(&b).all(|(x, y)| x != y), "B_{j} differs from A_{j} in every column");
+        assert!(
+            a.iter().zip(&b).all(|(x, y)| x != y),
+            "B_{j} differs from A_{j} in every column"
+        );
         for i in 0..d {
             let k = saltelli::plant_of(j, Block::AB(i), d);
             let abi = salt.point(k);

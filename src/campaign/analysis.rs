@@ -32,7 +32,9 @@ use crate::report::summary::{PassRate, SpecThreshold};
 use crate::report::uq::{self, PrccInfo, SobolFile, SobolOutput, SobolParam};
 use crate::report::uqplot::{self, Bar, BarFigure, BarPanel, BarRow, Curve, ExceedancePlot};
 use crate::scenario::schema;
-use crate::stats::exceedance::{dkw_epsilon, exceedance_curve, exceeding};
+use crate::stats::exceedance::{
+    curve_from_sorted, dkw_epsilon, exceeding_sorted, ExceedancePoint, Exceeding,
+};
 use crate::stats::sobol::{self, Bootstrap, DesignOutputs};
 use crate::stats::{prcc, PartialRank, Sensitivity};
 use std::ops::Range;
@@ -54,6 +56,32 @@ const NAMED: usize = 20;
 pub const SOBOL_FILE: &str = "sobol.json";
 const SCRATCH: &str = ".uq";
 const TAG_BOOTSTRAP_SEED: u64 = 0xb007;
+
+/// What the exceedance figure of a metric column needs, taken from the column's one sort in
+/// the aggregation (so the column is not sorted again).
+#[derive(Clone, Debug)]
+pub struct ColumnTail {
+    /// The column.
+    pub column: MetricColumn,
+    /// Its exceedance curve (at most about [`CURVE_POINTS`] points).
+    pub points: Vec<ExceedancePoint>,
+    /// Its finite values.
+    pub finite: usize,
+    /// How many exceed its spec limit (with one).
+    pub over: Option<Exceeding>,
+}
+
+impl ColumnTail {
+    /// From the column's finite values sorted ascending and its spec limit.
+    pub fn from_sorted(column: MetricColumn, sorted: &[f64], limit: Option<f64>) -> ColumnTail {
+        ColumnTail {
+            column,
+            points: curve_from_sorted(sorted, CURVE_POINTS),
+            finite: sorted.len(),
+            over: limit.map(|l| exceeding_sorted(sorted, l)),
+        }
+    }
+}
 
 /// The numeric columns of the rows being aggregated, in plant order.
 pub trait ColumnSource {
@@ -83,6 +111,7 @@ pub fn analyse(
     c: &Campaign,
     range: &Range<usize>,
     spearman: &[Sensitivity],
+    tails: &[ColumnTail],
 ) -> Result<Analysis, CampaignError> {
     let scratch = stage.path(SCRATCH);
     std::fs::create_dir_all(&scratch).map_err(io(&scratch))?;
@@ -91,7 +120,7 @@ pub fn analyse(
     let n = range.len();
     let pass = pass_column(cols, spec, n)?;
     let (prcc, prcc_plants) = prcc_all(cols, &names, n)?;
-    let mut sections = vec![exceedance(&scratch, cols, spec, n)?];
+    let mut sections = vec![exceedance(&scratch, tails, spec, n)?];
     let mut notes = Vec::new();
     let mut sobol_file = None;
     if let Some(base) = c.plan.saltelli_base() {
@@ -117,7 +146,14 @@ pub fn analyse(
     };
     let tornado = tornado_figures(&scratch, &prcc, spearman, threshold)?;
     sections.push(uq::prcc_section(&prcc, spearman, &info, &tornado));
-    sections.push(matrix(&scratch, cols, c, pass.as_deref(), &prcc, sobol_file.as_ref())?);
+    sections.push(matrix(
+        &scratch,
+        cols,
+        c,
+        pass.as_deref(),
+        &prcc,
+        sobol_file.as_ref(),
+    )?);
     std::fs::remove_dir_all(&scratch).map_err(io(&scratch))?;
     Ok(Analysis {
         prcc,
@@ -201,7 +237,7 @@ fn unit_suffix(unit: &str) -> String {
 /// Exceedance figures: one per metric, or one per column where the joints' limits differ.
 fn exceedance(
     dir: &Path,
-    cols: &dyn ColumnSource,
+    tails: &[ColumnTail],
     spec: &Spec,
     n: usize,
 ) -> Result<Section, CampaignError> {
@@ -215,15 +251,19 @@ fn exceedance(
             columns.into_iter().map(|c| vec![c]).collect()
         };
         for g in groups {
-            figs.push(exceedance_figure(dir, cols, spec, m, &g, n)?);
+            figs.push(exceedance_figure(dir, tails, spec, m, &g, n)?);
         }
     }
-    Ok(uq::exceedance_section(&figs, n, dkw_epsilon(n.max(1), 0.95)))
+    Ok(uq::exceedance_section(
+        &figs,
+        n,
+        dkw_epsilon(n.max(1), 0.95),
+    ))
 }
 
 fn exceedance_figure(
     dir: &Path,
-    cols: &dyn ColumnSource,
+    tails: &[ColumnTail],
     spec: &Spec,
     m: Metric,
     group: &[MetricColumn],
@@ -233,21 +273,25 @@ fn exceedance_figure(
     let unit = m.unit();
     let (mut curves, mut remarks) = (Vec::new(), Vec::new());
     for col in group {
-        let v = cols.metric(*col)?;
-        let points = exceedance_curve(&v, CURVE_POINTS);
-        let finite = v.iter().filter(|x| x.is_finite()).count();
+        let Some(tail) = tails.iter().find(|t| t.column == *col) else {
+            continue;
+        };
+        let (points, finite) = (tail.points.clone(), tail.finite);
         let who = format!("joint {}", col.joint);
         if points.len() == 1 {
-            remarks.push(format!("{who}: all {finite} plants: {}{}", crate::report::number::fmt_value(points[0].x), unit_suffix(unit)));
+            remarks.push(format!(
+                "{who}: all {finite} plants: {}{}",
+                crate::report::number::fmt_value(points[0].x),
+                unit_suffix(unit)
+            ));
             continue;
         }
         if points.is_empty() {
             remarks.push(format!("{who}: no finite values"));
             continue;
         }
-        let label = match limit {
-            Some(l) => {
-                let e = exceeding(&v, l);
+        let label = match tail.over {
+            Some(e) => {
                 format!(
                     "{who}: {} of {} over the limit, 95 % [{}, {}] %",
                     e.over,
@@ -286,7 +330,11 @@ fn exceedance_figure(
     )
     .map_err(file_err(&path))?;
     let caption = match limit {
-        Some(l) => format!("spec limit {}{}", crate::report::number::fmt_value(l), unit_suffix(unit)),
+        Some(l) => format!(
+            "spec limit {}{}",
+            crate::report::number::fmt_value(l),
+            unit_suffix(unit)
+        ),
         None => "no spec limit on this metric".into(),
     };
     read_figure(&path, &title, &caption)
@@ -309,7 +357,14 @@ fn sobol_all(
     let mut outputs = Vec::new();
     for col in MetricColumn::all() {
         let y = cols.metric(col)?;
-        outputs.push(sobol_output(&col.to_string(), col.unit(), &y, base, &names, &boot));
+        outputs.push(sobol_output(
+            &col.to_string(),
+            col.unit(),
+            &y,
+            base,
+            &names,
+            &boot,
+        ));
     }
     let mut pass_rate_a = None;
     if let Some(p) = pass {
@@ -354,11 +409,8 @@ fn sobol_output(
     boot: &Bootstrap,
 ) -> SobolOutput {
     let d = params.len();
-    let block = |b: Block| -> Vec<f64> {
-        (0..base)
-            .map(|j| y[saltelli::plant_of(j, b, d)])
-            .collect()
-    };
+    let block =
+        |b: Block| -> Vec<f64> { (0..base).map(|j| y[saltelli::plant_of(j, b, d)]).collect() };
     let (a, b) = (block(Block::A), block(Block::B));
     let ab: Vec<Vec<f64>> = (0..d).map(|i| block(Block::AB(i))).collect();
     let diverged: Vec<usize> = (0..y.len()).filter(|&k| y[k].is_nan()).collect();
@@ -374,7 +426,14 @@ fn sobol_output(
         replicates_used: None,
         indices: Vec::new(),
     };
-    match sobol::sobol_indices(&DesignOutputs { a: &a, b: &b, ab: &ab }, boot) {
+    match sobol::sobol_indices(
+        &DesignOutputs {
+            a: &a,
+            b: &b,
+            ab: &ab,
+        },
+        boot,
+    ) {
         Ok(s) => {
             out.mean = Some(s.mean);
             out.variance = Some(s.variance);
@@ -447,7 +506,11 @@ fn sobol_panel(title: String, o: &SobolOutput) -> BarPanel {
 fn sobol_figures(dir: &Path, file: &SobolFile) -> Result<Vec<Figure>, CampaignError> {
     let legend = vec![
         ("first order S_i".to_string(), uqplot::BLUE, false),
-        ("total ST_i (whiskers: 95 % bootstrap intervals)".to_string(), uqplot::ORANGE, false),
+        (
+            "total ST_i (whiskers: 95 % bootstrap intervals)".to_string(),
+            uqplot::ORANGE,
+            false,
+        ),
     ];
     let find = |name: &str| file.outputs.iter().find(|o| o.output == name);
     let mut groups: Vec<(String, Vec<&SobolOutput>)> = Vec::new();
@@ -492,7 +555,11 @@ fn tornado_figures(
         ("PRCC > 0".to_string(), uqplot::BLUE, false),
         ("PRCC < 0".to_string(), uqplot::RED, false),
         ("Spearman ρ".to_string(), plotters::style::BLACK, true),
-        ("not significant (95 %)".to_string(), plotters::style::RGBColor(235, 235, 235), false),
+        (
+            "not significant (95 %)".to_string(),
+            plotters::style::RGBColor(235, 235, 235),
+            false,
+        ),
     ];
     let mut figs = Vec::new();
     for m in Metric::ALL {
@@ -509,7 +576,11 @@ fn tornado_figures(
                         bars: vec![Bar {
                             value: p.prcc,
                             interval: None,
-                            color: if p.prcc < 0.0 { uqplot::RED } else { uqplot::BLUE },
+                            color: if p.prcc < 0.0 {
+                                uqplot::RED
+                            } else {
+                                uqplot::BLUE
+                            },
                         }],
                         marker: spearman
                             .iter()
@@ -553,7 +624,11 @@ fn influential(
     let names = c.plan.columns();
     let mut score = vec![f64::NEG_INFINITY; names.len()];
     let how;
-    let pass_sobol = sobol.and_then(|f| f.outputs.iter().find(|o| o.output == "pass" && o.undefined.is_none()));
+    let pass_sobol = sobol.and_then(|f| {
+        f.outputs
+            .iter()
+            .find(|o| o.output == "pass" && o.undefined.is_none())
+    });
     let both = pass.is_some_and(|p| p.iter().any(|&x| x) && p.iter().any(|&x| !x));
     if let Some(o) = pass_sobol {
         for (i, p) in o.indices.iter().enumerate() {
@@ -566,7 +641,11 @@ fn influential(
         let xs: Vec<Vec<f64>> = (0..names.len())
             .map(|i| cols.param(i).map(|v| prefix(v, rows)))
             .collect::<Result<_, _>>()?;
-        let px: Vec<(&str, &[f64])> = names.iter().map(String::as_str).zip(xs.iter().map(Vec::as_slice)).collect();
+        let px: Vec<(&str, &[f64])> = names
+            .iter()
+            .map(String::as_str)
+            .zip(xs.iter().map(Vec::as_slice))
+            .collect();
         for r in prcc(&px, &[("pass", &y)]) {
             if let Some(i) = names.iter().position(|n| *n == r.parameter) {
                 score[i] = r.prcc.abs();
@@ -576,7 +655,8 @@ fn influential(
     } else {
         let spec = c.plan.spec();
         for r in prcc_metrics {
-            let bounded = MetricColumn::parse(&r.metric).is_some_and(|m| spec.is_empty() || spec.limit_of(m).is_some());
+            let bounded = MetricColumn::parse(&r.metric)
+                .is_some_and(|m| spec.is_empty() || spec.limit_of(m).is_some());
             if let (true, Some(i)) = (bounded, names.iter().position(|n| *n == r.parameter)) {
                 score[i] = score[i].max(r.prcc.abs());
             }
@@ -636,7 +716,8 @@ fn matrix(
         },
     )
     .map_err(file_err(&path))?;
-    let caption = format!("the first {shown} plants; green: pass, red: fail (a diverged plant fails)");
+    let caption =
+        format!("the first {shown} plants; green: pass, red: fail (a diverged plant fails)");
     let fig = read_figure(&path, &title, &caption)?;
     let text = format!(
         "The {} parameters with {how}, pairwise, over the first {shown} plants; the diagonal shows each parameter's distribution among passing and failing plants.",

@@ -7,14 +7,18 @@
 //!
 //! - `--target-halfwidth H`: stop as soon as the 95 % Wilson interval [lo, hi] of the pass
 //!   rate has (hi − lo)/2 ≤ H, or at the cap (`--plants`, or `[sampling] plants`).
-//! - `--demonstrate P`: a zero-failure demonstration that the pass probability is at least
-//!   P at 95 % confidence: n = ⌈ln 0.05 / ln(1 − P)⌉ plants (299 for P = 0.99), stopping at
-//!   the chunk holding the first failure, which it names.
+//! - `--demonstrate P`: a zero-failure demonstration that the failure probability is at
+//!   most P (the pass probability at least 1 − P) at 95 % confidence: n = ⌈ln 0.05 /
+//!   ln(1 − P)⌉ plants (299 for P = 0.01), so that a true failure probability above P would
+//!   show no failure in n plants with probability (1 − P)ⁿ ≤ 0.05. It stops at the chunk
+//!   holding the first failure, which it names. P is a failure probability: P > 0.5 is
+//!   refused (`--demonstrate 0.99` would "demonstrate" a failure probability ≤ 0.99 with one
+//!   plant; a 99 % pass probability is `--demonstrate 0.01`).
 //!
 //! Refused (bad input, before any work): a scenario without `[spec]` (there is no pass
 //! rate), `lhs` (its strata depend on N, so a prefix is not a Latin hypercube),
 //! `saltelli` (its plants are not independent), a shard (the size is decided as the run
-//! goes), H outside (0, 0.5), P outside (0, 1).
+//! goes), H outside (0, 0.5), P outside (0, 0.5].
 //!
 //! The chunk is `--chunk`, else a power of two: about a sixteenth of the plants the rule
 //! can need (z²/(4H²) at a pass rate of ½; n for a demonstration), at most the engine's
@@ -24,10 +28,11 @@
 //!
 //! Driven from outside the engine, through its public steps ([`engine::prepare_output`],
 //! [`engine::validate_plants`], [`engine::record_progress`], [`engine::compute_chunks`],
-//! [`engine::chunk_rows`], [`engine::finish_with`]).
+//! [`engine::chunk_finished`], [`engine::chunk_rows`], [`engine::finish_with`]).
 
 use super::engine::{self, Annex, ChunkCounts, RunOptions, RunPlan, RunReport};
 use super::error::{encode_err, CampaignError};
+use super::pipeline::Timing;
 use super::sampling::Method;
 use super::table::Row;
 use super::Campaign;
@@ -48,11 +53,12 @@ pub const CONFIDENCE: f64 = 0.95;
 pub enum Rule {
     /// Stop when the 95 % Wilson half-width of the pass rate is at most this.
     HalfWidth(f64),
-    /// Zero-failure demonstration of a pass probability of at least this, at 95 %.
+    /// Zero-failure demonstration of a failure probability of at most this (a pass
+    /// probability of at least 1 − this), at 95 %.
     Demonstrate(f64),
 }
 
-/// n of a zero-failure demonstration of pass probability `p` at 95 % confidence:
+/// n of a zero-failure demonstration of failure probability ≤ `p` at 95 % confidence:
 /// ⌈ln 0.05 / ln(1 − p)⌉ (then (1 − p)ⁿ ≤ 0.05).
 pub fn demonstration_plants(p: f64) -> usize {
     ((1.0 - CONFIDENCE).ln() / (-p).ln_1p()).ceil() as usize
@@ -70,8 +76,8 @@ pub fn check_value(rule: Rule) -> Result<(), CampaignError> {
         Rule::HalfWidth(h) if !(h > 0.0 && h < 0.5) => Err(CampaignError::BadInput(format!(
             "--target-halfwidth {h}: must be in (0, 0.5) (a half-width of the pass rate's 95 % interval, e.g. 0.01)"
         ))),
-        Rule::Demonstrate(p) if !(p > 0.0 && p < 1.0) => Err(CampaignError::BadInput(format!(
-            "--demonstrate {p}: must be in (0, 1) (the pass probability to demonstrate, e.g. 0.99)"
+        Rule::Demonstrate(p) if !(p > 0.0 && p <= 0.5) => Err(CampaignError::BadInput(format!(
+            "--demonstrate {p}: must be in (0, 0.5]: the failure probability to bound (0.01 demonstrates a pass probability ≥ 0.99 with 299 plants)"
         ))),
         _ => Ok(()),
     }
@@ -169,12 +175,12 @@ impl Stopping {
                 self.cap
             ),
             (_, Some(p), Some(f)) => format!(
-                "Demonstration of a pass probability ≥ {p} at 95 % (n = {}) failed: plant {} fails ({}); stopped after {} plants: {pr}.",
+                "Demonstration of a failure probability ≤ {p} at 95 % (n = {}) failed: plant {} fails ({}); stopped after {} plants: {pr}.",
                 self.cap, f.plant, f.why, self.plants
             ),
             (_, Some(p), None) => format!(
-                "Demonstrated: no failure in {} plants, so the pass probability is ≥ {p} at 95 % confidence ((1 − {p})^{} ≤ 0.05).",
-                self.plants, self.plants
+                "Demonstrated: no failure in {} plants, so the failure probability is ≤ {p} (the pass probability ≥ {}) at 95 % confidence ((1 − {p})^{} ≤ 0.05).",
+                self.plants, 1.0 - p, self.plants
             ),
             _ => pr,
         }
@@ -224,7 +230,7 @@ fn why_fails(c: &Campaign, row: &Row) -> String {
     for t in c.plan.spec().thresholds() {
         for col in t.columns() {
             let x = row.metrics[col.index()];
-            if !(x <= t.limit) {
+            if x.is_nan() || x > t.limit {
                 let u = t.metric.unit();
                 v.push(format!("{col} = {x} {u} > {} {u}", t.limit));
             }
@@ -301,17 +307,19 @@ fn chunk_loop(
     let mut counts = ChunkCounts {
         computed: 0,
         resumed: 0,
+        timing: Timing::default(),
     };
     let (mut n, mut passes, mut history, mut failure) = (0, 0, Vec::new(), None);
     let mut outcome = None;
     'calls: for batch in all.chunks(plan.per_call) {
         let mut todo = Vec::new();
         for r in batch {
-            if !engine::chunk_done(work, r)? {
+            if !engine::chunk_finished(plan, work, r)? {
                 todo.push(r.clone());
             }
         }
-        engine::compute_chunks(c, backend, plan, work, &todo, false)?;
+        let t = engine::compute_chunks(c, backend, plan, work, &todo, false)?;
+        add_timing(&mut counts.timing, &t);
         counts.computed += todo.len();
         counts.resumed += batch.len() - todo.len();
         for r in batch {
@@ -345,7 +353,12 @@ fn chunk_loop(
         Rule::Demonstrate(p) => (None, Some(p)),
     };
     let stopping = Stopping {
-        rule: if h.is_some() { "target-halfwidth" } else { "demonstrate" }.into(),
+        rule: if h.is_some() {
+            "target-halfwidth"
+        } else {
+            "demonstrate"
+        }
+        .into(),
         target_halfwidth: h,
         demonstrate: p,
         confidence: CONFIDENCE,
@@ -361,6 +374,14 @@ fn chunk_loop(
         history,
     };
     Ok((stopping, counts))
+}
+
+/// Adds one call's stage times to the run's.
+fn add_timing(total: &mut Timing, t: &Timing) {
+    total.prepare += t.prepare;
+    total.integrate += t.integrate;
+    total.write += t.write;
+    total.wall += t.wall;
 }
 
 /// The running pass rate on a terminal (one line, rewritten).
@@ -381,10 +402,13 @@ mod tests {
     #[test]
     fn demonstration_sizes() {
         // (1 − p)^n ≤ 0.05 < (1 − p)^(n − 1).
-        for (p, n) in [(0.9, 29), (0.95, 59), (0.99, 299), (0.999, 2995)] {
+        for (p, n) in [(0.1, 29), (0.05, 59), (0.01, 299), (0.001, 2995), (0.5, 5)] {
             assert_eq!(demonstration_plants(p), n, "P = {p}");
             let q: f64 = 1.0 - p;
-            assert!(q.powi(n as i32) <= 0.05 && q.powi(n as i32 - 1) > 0.05, "P = {p}");
+            assert!(
+                q.powi(n as i32) <= 0.05 && q.powi(n as i32 - 1) > 0.05,
+                "P = {p}"
+            );
         }
     }
 
@@ -392,15 +416,32 @@ mod tests {
     fn rules_stop_where_they_should() {
         // 0 of 64: Wilson hi = 3.84/(64 + 3.84) = 0.0566, half-width 0.0283.
         assert!(halfwidth(0, 64) < 0.03 && halfwidth(0, 32) > 0.03);
-        assert_eq!(decide(Rule::HalfWidth(0.03), 64, 0, 1024), Some(("target reached", true)));
+        assert_eq!(
+            decide(Rule::HalfWidth(0.03), 64, 0, 1024),
+            Some(("target reached", true))
+        );
         assert_eq!(decide(Rule::HalfWidth(0.03), 64, 32, 1024), None);
-        assert_eq!(decide(Rule::HalfWidth(0.03), 1024, 512, 1024), Some(("cap reached", false)));
-        assert_eq!(decide(Rule::Demonstrate(0.99), 16, 15, 299), Some(("first failure", false)));
-        assert_eq!(decide(Rule::Demonstrate(0.99), 299, 299, 299), Some(("demonstrated", true)));
-        assert_eq!(decide(Rule::Demonstrate(0.99), 32, 32, 299), None);
+        assert_eq!(
+            decide(Rule::HalfWidth(0.03), 1024, 512, 1024),
+            Some(("cap reached", false))
+        );
+        assert_eq!(
+            decide(Rule::Demonstrate(0.01), 16, 15, 299),
+            Some(("first failure", false))
+        );
+        assert_eq!(
+            decide(Rule::Demonstrate(0.01), 299, 299, 299),
+            Some(("demonstrated", true))
+        );
+        assert_eq!(decide(Rule::Demonstrate(0.01), 32, 32, 299), None);
         assert!(check_value(Rule::HalfWidth(0.0)).is_err());
         assert!(check_value(Rule::HalfWidth(0.5)).is_err());
-        assert!(check_value(Rule::Demonstrate(1.0)).is_err());
+        assert!(
+            check_value(Rule::Demonstrate(0.99)).is_err(),
+            "a pass probability"
+        );
+        assert!(check_value(Rule::Demonstrate(0.0)).is_err());
+        assert!(check_value(Rule::Demonstrate(0.5)).is_ok());
         assert!(check_value(Rule::Demonstrate(f64::NAN)).is_err());
         assert!(check_value(Rule::HalfWidth(0.01)).is_ok());
     }

@@ -53,6 +53,25 @@ pub fn row_with_design(
     pass: Option<bool>,
 ) -> String {
     let mut s = String::with_capacity(512);
+    write_row_with_design(&mut s, plant, design, params, m, pass);
+    s
+}
+
+/// Appends one CSV line (with its newline) to `s`: [`row`] without an allocation per row.
+pub fn write_row(s: &mut String, plant: usize, params: &[f64], m: &RunMetrics, pass: Option<bool>) {
+    write_row_with_design(s, plant, None, params, m, pass);
+}
+
+/// Appends one CSV line (with its newline) to `s`: [`row_with_design`] without an
+/// allocation per row.
+pub fn write_row_with_design(
+    s: &mut String,
+    plant: usize,
+    design: Option<&(String, usize)>,
+    params: &[f64],
+    m: &RunMetrics,
+    pass: Option<bool>,
+) {
     let _ = write!(s, "{plant}");
     if let Some((tag, base)) = design {
         let _ = write!(s, ",{tag},{base}");
@@ -81,7 +100,6 @@ pub fn row_with_design(
         None => s.push(','),
     }
     s.push('\n');
-    s
 }
 
 /// A parsed row.
@@ -215,7 +233,10 @@ mod tests {
         let r = parse_row_with_design(&line, 2, true).unwrap();
         assert_eq!(r.design, Some(tag), "{line}");
         assert_eq!((r.plant, r.params.clone()), (3, vec![0.25, 2.0]));
-        assert!(parse_row(&line, 2).is_err(), "a tagged row is not an untagged one");
+        assert!(
+            parse_row(&line, 2).is_err(),
+            "a tagged row is not an untagged one"
+        );
         assert!(header_with_design(&["a".into()], true).starts_with("plant,design,base,a,"));
     }
 }

@@ -27,8 +27,12 @@ pub enum Command {
     Sensitivity(SensitivityArgs),
     /// Combine the outputs of the shards of one campaign.
     Merge(MergeArgs),
-    /// Re-simulate one plant of a campaign with its full trajectory and figures.
+    /// Re-simulate one plant of a campaign (or of a worst-case search) with its trajectory.
     Replay(ReplayArgs),
+    /// Search the [uncertainty] box for the plant that breaks the spec worst.
+    Worst(WorstArgs),
+    /// The largest scale k of the declared uncertainty with no failing plant found.
+    Margin(MarginArgs),
     /// Run the same plants on the CPU and the GPU; non-zero exit on a mismatch.
     Validate(ValidateArgs),
     /// Plant-steps per second of each backend.
@@ -170,6 +174,12 @@ pub struct BenchArgs {
     /// Print a JSON array of rows instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Plants of the `host` row (a whole campaign of 2-step plants without integration;
+    /// CPU and auto; default 10⁵) and of the `campaign` row (a whole campaign on the GPU,
+    /// showing the host's work overlapping the device's; default 10⁵, 10⁴ on a CPU Vulkan
+    /// device); 0 leaves them out.
+    #[arg(long)]
+    pub campaign_plants: Option<usize>,
 }
 
 /// `edfj-mc run`.
@@ -208,8 +218,9 @@ pub struct RunArgs {
     /// Needs a [spec] and random or sobol sampling.
     #[arg(long, value_name = "H", conflicts_with = "demonstrate")]
     pub target_halfwidth: Option<f64>,
-    /// Zero-failure demonstration of a pass probability ≥ P at 95 % confidence: n =
-    /// ⌈ln 0.05 / ln(1 − P)⌉ plants, stopping at the first failure (exit 1, naming it).
+    /// Zero-failure demonstration of a failure probability ≤ P (pass probability ≥ 1 − P)
+    /// at 95 % confidence: n = ⌈ln 0.05 / ln(1 − P)⌉ plants (299 for P = 0.01), stopping
+    /// at the first failure (exit 1, naming it).
     /// Needs a [spec] and random or sobol sampling; sets the plant count itself.
     #[arg(long, value_name = "P", conflicts_with = "plants")]
     pub demonstrate: Option<f64>,
@@ -312,4 +323,68 @@ pub struct ValidateArgs {
     /// Worst plants to print.
     #[arg(long, default_value_t = 5)]
     pub show: usize,
+}
+
+/// Flags shared by `worst` and `margin`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct SearchArgs {
+    /// Seed of the search (default: the scenario's [sampling] seed, else 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Tail probability Q cut from each unbounded side (normal, lognormal) of the box.
+    #[arg(long, default_value_t = 1e-3)]
+    pub tail: f64,
+    /// First CMA-ES population (default: max(4 + ⌊3 ln d⌋, ⌊budget/32⌋)).
+    #[arg(long)]
+    pub population: Option<usize>,
+    /// Overwrite an output directory that already holds results.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `edfj-mc worst`.
+#[derive(clap::Args, Debug)]
+pub struct WorstArgs {
+    /// Scenario and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Plants to simulate at most.
+    #[arg(long, default_value_t = 1024)]
+    pub budget: usize,
+    /// `margin` (the spec margin, minimised), a metric column such as `e_ult_3` or a metric
+    /// such as `e_ult` (its largest joint), maximised.
+    #[arg(long, default_value = "margin")]
+    pub objective: String,
+    /// Search flags.
+    #[command(flatten)]
+    pub search: SearchArgs,
+    /// Backend selection.
+    #[command(flatten)]
+    pub backend: BackendArgs,
+}
+
+/// `edfj-mc margin`.
+#[derive(clap::Args, Debug)]
+pub struct MarginArgs {
+    /// Scenario and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Plants to simulate at most in each level's search.
+    #[arg(long, default_value_t = 512)]
+    pub budget: usize,
+    /// Stop when k_fail/k_pass ≤ 1 + TOL.
+    #[arg(long, default_value_t = 0.05)]
+    pub tol: f64,
+    /// Search flags.
+    #[command(flatten)]
+    pub search: SearchArgs,
+    /// Backend selection.
+    #[command(flatten)]
+    pub backend: BackendArgs,
 }

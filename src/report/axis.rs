@@ -100,7 +100,11 @@ pub fn draw_offscale_x<DB: DrawingBackend>(
         .pos(Pos::new(anchor, VPos::Center));
     let (tw, th) = area.estimate_text_size(label, &font)?;
     let (tw, th) = (tw as i32, th as i32);
-    let x0 = if matches!(anchor, HPos::Right) { text_x - tw } else { text_x };
+    let x0 = if matches!(anchor, HPos::Right) {
+        text_x - tw
+    } else {
+        text_x
+    };
     area.draw(&Rectangle::new(
         [(x0 - 4, y - th / 2 - 3), (x0 + tw + 4, y + th / 2 + 3)],
         WHITE.mix(0.85).filled(),
@@ -125,7 +129,10 @@ pub fn draw_offscale_y<DB: DrawingBackend>(
         LimitMark::Below(_) => (h - 4, h - 40, VPos::Bottom, h - 4),
         _ => return Ok(()),
     };
-    area.draw(&PathElement::new(vec![(x, tail), (x, tip)], color.stroke_width(3)))?;
+    area.draw(&PathElement::new(
+        vec![(x, tail), (x, tip)],
+        color.stroke_width(3),
+    ))?;
     let back = if tip > tail { tip - 12 } else { tip + 12 };
     area.draw(&Polygon::new(
         vec![(x, tip), (x - 7, back), (x + 7, back)],
@@ -136,7 +143,11 @@ pub fn draw_offscale_y<DB: DrawingBackend>(
         .pos(Pos::new(HPos::Left, vpos));
     let (tw, th) = area.estimate_text_size(label, &font)?;
     let (tw, th) = (tw as i32, th as i32);
-    let y0 = if matches!(vpos, VPos::Top) { text_y } else { text_y - th };
+    let y0 = if matches!(vpos, VPos::Top) {
+        text_y
+    } else {
+        text_y - th
+    };
     area.draw(&Rectangle::new(
         [(x + 8, y0 - 3), (x + 16 + tw, y0 + th + 3)],
         WHITE.mix(0.85).filled(),
@@ -162,13 +173,34 @@ mod tests {
     #[test]
     fn far_limits_stay_off_the_axis() {
         // i_max of joint 3 in the default campaign: data 25–28 A, limit 300 A.
-        assert_eq!(place_limit(25.0, 28.0, Some(300.0), false), LimitMark::Above(300.0));
-        assert_eq!(place_limit(25.0, 28.0, Some(29.0), false), LimitMark::Inside(29.0));
-        assert_eq!(place_limit(25.0, 28.0, Some(10.0), false), LimitMark::Below(10.0));
-        assert_eq!(place_limit(0.1, 10.0, Some(50.0), true), LimitMark::Inside(50.0));
-        assert_eq!(place_limit(0.1, 10.0, Some(1e4), true), LimitMark::Above(1e4));
-        assert_eq!(place_limit(0.1, 10.0, Some(-1.0), true), LimitMark::Below(-1.0));
-        assert_eq!(place_limit(5.0, 5.0, Some(5.2), false), LimitMark::Inside(5.2));
+        assert_eq!(
+            place_limit(25.0, 28.0, Some(300.0), false),
+            LimitMark::Above(300.0)
+        );
+        assert_eq!(
+            place_limit(25.0, 28.0, Some(29.0), false),
+            LimitMark::Inside(29.0)
+        );
+        assert_eq!(
+            place_limit(25.0, 28.0, Some(10.0), false),
+            LimitMark::Below(10.0)
+        );
+        assert_eq!(
+            place_limit(0.1, 10.0, Some(50.0), true),
+            LimitMark::Inside(50.0)
+        );
+        assert_eq!(
+            place_limit(0.1, 10.0, Some(1e4), true),
+            LimitMark::Above(1e4)
+        );
+        assert_eq!(
+            place_limit(0.1, 10.0, Some(-1.0), true),
+            LimitMark::Below(-1.0)
+        );
+        assert_eq!(
+            place_limit(5.0, 5.0, Some(5.2), false),
+            LimitMark::Inside(5.2)
+        );
         assert_eq!(place_limit(1.0, 2.0, None, false), LimitMark::None);
         assert_eq!(include(25.0, 28.0, LimitMark::Inside(29.0)), (25.0, 29.0));
         assert_eq!(include(25.0, 28.0, LimitMark::Above(300.0)), (25.0, 28.0));

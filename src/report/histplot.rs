@@ -199,6 +199,26 @@ fn draw_constant(
 type DrawResult =
     Result<(), DrawingAreaErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>>;
 
+/// The upper corner of the legend: over the lower bars.
+fn legend_corner(hist: &Histogram, x_lo: f64, x_hi: f64) -> SeriesLabelPosition {
+    let frac = |v: f64| axis_fraction(v, x_lo, x_hi, hist.log_scale);
+    let (mut left, mut right) = (0u64, 0u64);
+    for (i, &c) in hist.counts.iter().enumerate() {
+        let (a, b) = (frac(hist.edges[i]), frac(hist.edges[i + 1]));
+        if a < 0.45 {
+            left = left.max(c);
+        }
+        if b > 0.55 {
+            right = right.max(c);
+        }
+    }
+    if right > left {
+        SeriesLabelPosition::UpperLeft
+    } else {
+        SeriesLabelPosition::UpperRight
+    }
+}
+
 fn draw_histogram_body<'a, X>(
     mut chart: ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, RangedCoordu64>>,
     hist: &Histogram,
@@ -211,24 +231,7 @@ where
     X: Ranged<ValueType = f64> + ValueFormatter<f64>,
 {
     let n = hist.total();
-    // Legend in the upper corner over the lower bars.
-    let (x_lo, x_hi) = (chart.x_range().start, chart.x_range().end);
-    let frac = |v: f64| axis_fraction(v, x_lo, x_hi, hist.log_scale);
-    let (mut left, mut right) = (0u64, 0u64);
-    for (i, &c) in hist.counts.iter().enumerate() {
-        let (a, b) = (frac(hist.edges[i]), frac(hist.edges[i + 1]));
-        if a < 0.45 {
-            left = left.max(c);
-        }
-        if b > 0.55 {
-            right = right.max(c);
-        }
-    }
-    let legend_at = if right > left {
-        SeriesLabelPosition::UpperLeft
-    } else {
-        SeriesLabelPosition::UpperRight
-    };
+    let legend_at = legend_corner(hist, chart.x_range().start, chart.x_range().end);
     chart
         .configure_mesh()
         .disable_x_mesh()
@@ -298,9 +301,19 @@ where
             .label(format!("spec limit = {}", fmt_value(t)))
             .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], THRESHOLD.stroke_width(3)));
     }
-    if let Some(t) = mark.value().filter(|_| !matches!(mark, LimitMark::Inside(_))) {
+    if let Some(t) = mark
+        .value()
+        .filter(|_| !matches!(mark, LimitMark::Inside(_)))
+    {
         let area = chart.plotting_area().strip_coord_spec();
-        axis::draw_offscale_x(&area, mark, &axis::offscale_label(t, plot.unit), THRESHOLD, 0.55)?;
+        // Between the legend and the tallest bar (the y axis reaches 1.3 × the tallest).
+        axis::draw_offscale_x(
+            &area,
+            mark,
+            &axis::offscale_label(t, plot.unit),
+            THRESHOLD,
+            0.19,
+        )?;
     }
     chart
         .configure_series_labels()
@@ -344,7 +357,7 @@ pub fn draw_message<DB: DrawingBackend>(
         };
         let style = TextStyle::from((FONT, size).into_font()).color(&color);
         root.draw_text(line, &style, (40, y))?;
-        y += size as i32 + 14;
+        y += size + 14;
     }
     Ok(())
 }
@@ -492,7 +505,10 @@ where
             .label(format!("spec limit = {}", fmt_value(t)))
             .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], THRESHOLD.stroke_width(3)));
     }
-    if let Some(t) = mark.value().filter(|_| !matches!(mark, LimitMark::Inside(_))) {
+    if let Some(t) = mark
+        .value()
+        .filter(|_| !matches!(mark, LimitMark::Inside(_)))
+    {
         let area = chart.plotting_area().strip_coord_spec();
         let label = axis::offscale_label(t, plot.metric_unit);
         axis::draw_offscale_y(&area, mark, &label, THRESHOLD, 0.5)?;

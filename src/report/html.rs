@@ -150,7 +150,8 @@ fn anchor(prefix: &str, title: &str) -> String {
     format!("{prefix}-{slug}")
 }
 
-const CSS: &str = r#"
+/// The page style, shared by every report page.
+pub const CSS: &str = r#"
 :root { --ink:#1d232b; --muted:#5b6672; --line:#d8dde3; --bg:#f6f7f9; --ok:#1b7a3d; --bad:#b3261e; --warn:#a15c00; --accent:#3a5f9e; }
 * { box-sizing: border-box; }
 body { margin:0; font-family: "DejaVu Sans", "Segoe UI", Helvetica, Arial, sans-serif; color:var(--ink); background:var(--bg); line-height:1.45; }
@@ -192,7 +193,8 @@ details summary { cursor:pointer; color:var(--accent); margin:10px 0 6px; }
 .muted { color:var(--muted); }
 "#;
 
-const SCRIPT: &str = r#"<script>
+/// The script that records on `<body>` how many images decoded (for headless checks).
+pub const SCRIPT: &str = r#"<script>
 window.addEventListener('load', function () {
   var imgs = document.images, ok = 0;
   for (var i = 0; i < imgs.length; i++) {
@@ -685,7 +687,13 @@ mod tests {
         assert!(!page.contains("http://") && !page.contains("https://"));
         assert_eq!(page.matches("<img ").count(), 1);
         assert!(page.contains("<a href=\"#extra\">Extra &amp; more</a>"));
-        let (hist, extra) = (page.find("id=\"histograms\"").unwrap(), page.find("id=\"extra\"").unwrap());
-        assert!(hist < extra && extra < page.find("id=\"scatters\"").unwrap(), "section placed after the histograms");
+        let (hist, extra) = (
+            page.find("id=\"histograms\"").unwrap(),
+            page.find("id=\"extra\"").unwrap(),
+        );
+        assert!(
+            hist < extra && extra < page.find("id=\"scatters\"").unwrap(),
+            "section placed after the histograms"
+        );
     }
 }

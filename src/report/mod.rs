@@ -8,6 +8,7 @@ pub mod html;
 pub mod number;
 pub mod output;
 pub mod pngopt;
+pub mod search;
 pub mod summary;
 pub mod trajectory;
 pub mod uq;

@@ -171,7 +171,11 @@ pub fn sobol_section(file: &SobolFile, figures: &[Figure]) -> Section {
         );
     }
     figure_grid(&mut h, "sobol", figures);
-    let undefined: Vec<&SobolOutput> = file.outputs.iter().filter(|o| o.undefined.is_some()).collect();
+    let undefined: Vec<&SobolOutput> = file
+        .outputs
+        .iter()
+        .filter(|o| o.undefined.is_some())
+        .collect();
     if !undefined.is_empty() {
         h.push_str("<h3>Outputs without indices</h3>\n<ul>\n");
         for o in undefined {

@@ -112,7 +112,12 @@ pub fn write_bar_panels(
     panels: &[BarPanel],
 ) -> Result<(), PlotError> {
     super::font::ensure_registered();
-    let rows = panels.iter().map(|p| p.rows.len()).max().unwrap_or(0).max(4) as u32;
+    let rows = panels
+        .iter()
+        .map(|p| p.rows.len())
+        .max()
+        .unwrap_or(0)
+        .max(4) as u32;
     let width = 450 * panels.len().max(1) as u32;
     let height = 150 + rows * ROW_PX;
     let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
@@ -120,7 +125,11 @@ pub fn write_bar_panels(
     let root = root.titled(fig.title, (FONT, 22)).map_err(draw_err(path))?;
     let (_, h) = root.dim_in_pixel();
     let (body, foot) = root.split_vertically(h as i32 - 44);
-    for (area, panel) in body.split_evenly((1, panels.len().max(1))).iter().zip(panels) {
+    for (area, panel) in body
+        .split_evenly((1, panels.len().max(1)))
+        .iter()
+        .zip(panels)
+    {
         bar_panel(area, fig, panel).map_err(draw_err(path))?;
     }
     legend_row(&foot, &fig.legend).map_err(draw_err(path))?;
@@ -287,7 +296,10 @@ pub fn write_exceedance_png(path: &Path, plot: &ExceedancePlot<'_>) -> Result<()
     let (lo, hi) = if hi > lo {
         (lo, hi)
     } else {
-        (lo - 0.05 * lo.abs().max(1e-9), hi + 0.05 * hi.abs().max(1e-9))
+        (
+            lo - 0.05 * lo.abs().max(1e-9),
+            hi + 0.05 * hi.abs().max(1e-9),
+        )
     };
     let x = if log {
         let f = (hi / lo).powf(0.03);
@@ -373,7 +385,10 @@ where
     }
     if let LimitMark::Inside(t) = mark {
         chart
-            .draw_series([PathElement::new(vec![(t, floor), (t, 1.2)], RED.stroke_width(3))])?
+            .draw_series([PathElement::new(
+                vec![(t, floor), (t, 1.2)],
+                RED.stroke_width(3),
+            )])?
             .label(format!("spec limit = {}", fmt_value(t)))
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RED.stroke_width(3)));
     }
@@ -382,7 +397,10 @@ where
             .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
             .label(r.clone());
     }
-    if let Some(t) = mark.value().filter(|_| !matches!(mark, LimitMark::Inside(_))) {
+    if let Some(t) = mark
+        .value()
+        .filter(|_| !matches!(mark, LimitMark::Inside(_)))
+    {
         let area = chart.plotting_area().strip_coord_spec();
         axis::draw_offscale_x(&area, mark, &axis::offscale_label(t, plot.unit), RED, 0.3)?;
     }
@@ -416,7 +434,9 @@ pub fn write_scatter_matrix_png(path: &Path, plot: &MatrixPlot<'_>) -> Result<()
     let k = plot.names.len();
     let root = BitMapBackend::new(path, (1100, 1100)).into_drawing_area();
     root.fill(&WHITE).map_err(draw_err(path))?;
-    let root = root.titled(plot.title, (FONT, 22)).map_err(draw_err(path))?;
+    let root = root
+        .titled(plot.title, (FONT, 22))
+        .map_err(draw_err(path))?;
     if k == 0 {
         let lines = vec!["no sampled parameters".to_string()];
         draw_message(&root, "", &lines).map_err(draw_err(path))?;
@@ -427,7 +447,11 @@ pub fn write_scatter_matrix_png(path: &Path, plot: &MatrixPlot<'_>) -> Result<()
     let passes = plot.pass.iter().filter(|&&p| p).count();
     let legend = vec![
         (format!("pass ({passes} plants)"), GREEN, true),
-        (format!("fail ({} plants)", plot.pass.len() - passes), RED, true),
+        (
+            format!("fail ({} plants)", plot.pass.len() - passes),
+            RED,
+            true,
+        ),
     ];
     let cells = body.split_evenly((k, k));
     for i in 0..k {
@@ -443,11 +467,17 @@ fn span(v: &[f64]) -> Range<f64> {
     let (lo, hi) = v
         .iter()
         .filter(|x| x.is_finite())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
     if !lo.is_finite() {
         return 0.0..1.0;
     }
-    let w = if hi > lo { hi - lo } else { lo.abs().max(1.0) * 0.05 };
+    let w = if hi > lo {
+        hi - lo
+    } else {
+        lo.abs().max(1.0) * 0.05
+    };
     (lo - 0.04 * w)..(hi + 0.04 * w)
 }
 
@@ -481,18 +511,40 @@ fn matrix_cell(area: &Area<'_>, plot: &MatrixPlot<'_>, i: usize, j: usize) -> Dr
         let (cp, cf) = (count(true), count(false));
         let top = cp.iter().chain(&cf).copied().max().unwrap_or(1).max(1) as f64 * 1.1;
         let mut c = b.build_cartesian_2d(r.clone(), 0.0..top)?;
-        mesh(&mut c, if i + 1 == k { label(&plot.names[j]) } else { String::new() }, String::new())?;
+        mesh(
+            &mut c,
+            if i + 1 == k {
+                label(&plot.names[j])
+            } else {
+                String::new()
+            },
+            String::new(),
+        )?;
         for (counts, color) in [(cf, RED), (cp, GREEN)] {
-            c.draw_series(counts.iter().enumerate().filter(|(_, &n)| n > 0).map(|(t, &n)| {
-                let x0 = r.start + t as f64 * w;
-                Rectangle::new([(x0, 0.0), (x0 + w, n as f64)], color.mix(0.45).filled())
-            }))?;
+            c.draw_series(
+                counts
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, &n)| n > 0)
+                    .map(|(t, &n)| {
+                        let x0 = r.start + t as f64 * w;
+                        Rectangle::new([(x0, 0.0), (x0 + w, n as f64)], color.mix(0.45).filled())
+                    }),
+            )?;
         }
         return Ok(());
     }
     let mut c = b.build_cartesian_2d(span(xs), span(ys))?;
-    let xd = if i + 1 == k { label(&plot.names[j]) } else { String::new() };
-    let yd = if j == 0 { label(&plot.names[i]) } else { String::new() };
+    let xd = if i + 1 == k {
+        label(&plot.names[j])
+    } else {
+        String::new()
+    };
+    let yd = if j == 0 {
+        label(&plot.names[i])
+    } else {
+        String::new()
+    };
     mesh(&mut c, xd, yd)?;
     // Solid colours (no blending) keep the PNG small; failures drawn over passes.
     for want in [true, false] {

@@ -34,6 +34,12 @@ pub struct ExceedancePoint {
 pub fn exceedance_curve(values: &[f64], max_points: usize) -> Vec<ExceedancePoint> {
     let mut xs: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
     xs.sort_unstable_by(f64::total_cmp);
+    curve_from_sorted(&xs, max_points)
+}
+
+/// [`exceedance_curve`] of finite values already sorted ascending (the aggregation's one
+/// sort per column).
+pub fn curve_from_sorted(xs: &[f64], max_points: usize) -> Vec<ExceedancePoint> {
     let n = xs.len();
     let tail = (max_points / 4).max(1);
     let step = if n <= max_points {
@@ -67,6 +73,17 @@ pub struct Exceeding {
     pub interval: (f64, f64),
 }
 
+/// [`Exceeding`] for `limit` over finite values sorted ascending.
+pub fn exceeding_sorted(xs: &[f64], limit: f64) -> Exceeding {
+    let n = xs.len();
+    let over = n - xs.partition_point(|&v| v <= limit);
+    Exceeding {
+        over,
+        n,
+        interval: wilson_interval(over as u64, n as u64, 0.95),
+    }
+}
+
 /// [`Exceeding`] for `limit` over the finite values of `values`.
 pub fn exceeding(values: &[f64], limit: f64) -> Exceeding {
     let finite = values.iter().filter(|v| v.is_finite());
@@ -95,7 +112,13 @@ mod tests {
         assert!((dkw_epsilon(1024, 0.95) - 0.042_441).abs() < 1e-5);
         let e = exceeding(&[1.0, 2.0, 3.0, f64::NAN], 2.0);
         assert_eq!((e.over, e.n), (1, 3));
-        assert!(e.interval.0 < 1.0 / 3.0 && 1.0 / 3.0 < e.interval.1, "{e:?}");
+        assert_eq!(exceeding_sorted(&[1.0, 2.0, 2.0, 3.0], 2.0).over, 1);
+        assert_eq!(exceeding_sorted(&[1.0, 2.0, 2.0, 3.0], 1.5).over, 3);
+        assert_eq!(exceeding_sorted(&[], 1.5).over, 0);
+        assert!(
+            e.interval.0 < 1.0 / 3.0 && 1.0 / 3.0 < e.interval.1,
+            "{e:?}"
+        );
     }
 
     #[test]

@@ -99,7 +99,12 @@ impl MaskRanks {
             .iter()
             .enumerate()
             .filter_map(|(p, (_, x))| {
-                let xm: Vec<f64> = x.iter().zip(&mask).filter(|(_, &k)| k).map(|(v, _)| *v).collect();
+                let xm: Vec<f64> = x
+                    .iter()
+                    .zip(&mask)
+                    .filter(|(_, &k)| k)
+                    .map(|(v, _)| *v)
+                    .collect();
                 z_ranks(&xm).map(|z| (p, z))
             })
             .collect();
@@ -152,16 +157,15 @@ pub fn prcc(params: &[(&str, &[f64])], metrics: &[(&str, &[f64])]) -> Vec<Partia
         }
         r.push(cross.iter().copied().chain([1.0]).collect());
         let Some(p) = invert(r) else { continue };
-        let mut group: Vec<PartialRank> = mr
-            .z
-            .iter()
-            .enumerate()
-            .map(|(j, (pi, _))| PartialRank {
-                metric: (*m).to_string(),
-                parameter: params[*pi].0.to_string(),
-                prcc: (-p[j][q] / (p[j][j] * p[q][q]).sqrt()).clamp(-1.0, 1.0),
-            })
-            .collect();
+        let mut group: Vec<PartialRank> =
+            mr.z.iter()
+                .enumerate()
+                .map(|(j, (pi, _))| PartialRank {
+                    metric: (*m).to_string(),
+                    parameter: params[*pi].0.to_string(),
+                    prcc: (-p[j][q] / (p[j][j] * p[q][q]).sqrt()).clamp(-1.0, 1.0),
+                })
+                .collect();
         group.sort_by(|a, b| b.prcc.abs().total_cmp(&a.prcc.abs()));
         out.extend(group);
     }
@@ -201,7 +205,11 @@ mod tests {
         assert!(get("x0") > 0.95, "x0: {}", get("x0"));
         assert!(get("x1") < -0.8, "x1: {}", get("x1"));
         let t = significance95(n as usize, 3);
-        assert!(get("x2").abs() < 2.0 * t, "x2: {} vs threshold {t}", get("x2"));
+        assert!(
+            get("x2").abs() < 2.0 * t,
+            "x2: {} vs threshold {t}",
+            get("x2")
+        );
         assert_eq!(r[0].parameter, "x0", "sorted by |PRCC|: {r:?}");
     }
 
@@ -209,17 +217,29 @@ mod tests {
     fn degenerate_inputs_give_nothing() {
         let x = [1.0, 2.0, 3.0, 4.0, 5.0];
         let c = [1.0; 5];
-        assert!(prcc(&[("x", &x)], &[("c", &c)]).is_empty(), "constant metric");
-        let r = prcc(&[("x", &x), ("c", &c)], &[("y", &x)]);
-        assert_eq!(r.len(), 1, "a constant parameter has no PRCC: {r:?}");
-        // Two identical parameters: singular.
+        assert!(
+            prcc(&[("x", &x)], &[("c", &c)]).is_empty(),
+            "constant metric"
+        );
+        // (y = x would make R singular: a metric that is a monotone function of x.)
         let y = [2.0, 1.0, 4.0, 3.0, 5.0];
+        let r = prcc(&[("x", &x), ("c", &c)], &[("y", &y)]);
+        assert_eq!(r.len(), 1, "a constant parameter has no PRCC: {r:?}");
+        assert_eq!(r[0].parameter, "x", "{r:?}");
+        assert!(
+            prcc(&[("x", &x)], &[("y", &x)]).is_empty(),
+            "singular: y = x"
+        );
+        // Two identical parameters: singular.
         assert!(prcc(&[("a", &x), ("b", &x)], &[("y", &y)]).is_empty());
         // NaN rows dropped.
         let yn = [1.0, f64::NAN, 3.0, 4.0, 5.0];
         let x2 = [3.0, 1.0, 2.0, 5.0, 4.0];
         let r = prcc(&[("x", &x), ("x2", &x2)], &[("y", &yn)]);
-        assert!(r.len() <= 2 && r.iter().all(|p| p.prcc.is_finite()), "{r:?}");
+        assert!(
+            r.len() <= 2 && r.iter().all(|p| p.prcc.is_finite()),
+            "{r:?}"
+        );
         assert!(significance95(10, 9) == 1.0);
     }
 }

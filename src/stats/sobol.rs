@@ -113,7 +113,7 @@ fn estimate(y: &DesignOutputs<'_>, rows: &mut dyn Iterator<Item = usize>) -> Opt
         .map(|&j| (y.a[j] - c).powi(2) + (y.b[j] - c).powi(2))
         .sum::<f64>()
         / (2.0 * n);
-    if !(var > 0.0) {
+    if var.is_nan() || var <= 0.0 {
         return None;
     }
     let mut s1 = vec![0.0; d];
@@ -154,13 +154,12 @@ pub fn sobol_indices(y: &DesignOutputs<'_>, boot: &Bootstrap) -> Result<SobolInd
         y.b.len() == n && y.ab.iter().all(|v| v.len() == n),
         "sobol_indices: blocks differ in length"
     );
-    let bad = y
-        .a
-        .iter()
-        .chain(y.b)
-        .chain(y.ab.iter().flatten())
-        .filter(|v| !v.is_finite())
-        .count();
+    let bad =
+        y.a.iter()
+            .chain(y.b)
+            .chain(y.ab.iter().flatten())
+            .filter(|v| !v.is_finite())
+            .count();
     if bad > 0 {
         return Err(Undefined::NonFinite(bad));
     }
@@ -222,7 +221,11 @@ mod tests {
             (0..n).map(|j| f(u(j, 2), u(j, 1))).collect::<Vec<_>>(),
             (0..n).map(|j| f(u(j, 0), u(j, 3))).collect::<Vec<_>>(),
         ];
-        let y = DesignOutputs { a: &a, b: &b, ab: &ab };
+        let y = DesignOutputs {
+            a: &a,
+            b: &b,
+            ab: &ab,
+        };
         let s = sobol_indices(&y, &boot()).unwrap();
         for (i, want) in [0.2, 0.8].into_iter().enumerate() {
             let x = &s.indices[i];
@@ -244,11 +247,19 @@ mod tests {
     fn undefined_outputs_say_why() {
         let c = vec![1.0; 8];
         let ab = vec![c.clone()];
-        let y = DesignOutputs { a: &c, b: &c, ab: &ab };
+        let y = DesignOutputs {
+            a: &c,
+            b: &c,
+            ab: &ab,
+        };
         assert_eq!(sobol_indices(&y, &boot()), Err(Undefined::Constant));
         let mut a = c.clone();
         a[3] = f64::NAN;
-        let y = DesignOutputs { a: &a, b: &c, ab: &ab };
+        let y = DesignOutputs {
+            a: &a,
+            b: &c,
+            ab: &ab,
+        };
         assert_eq!(sobol_indices(&y, &boot()), Err(Undefined::NonFinite(1)));
         let one = vec![1.0];
         let ab1 = vec![one.clone()];

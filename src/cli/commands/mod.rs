@@ -2,12 +2,14 @@
 //! traced run (`simulate`, `replay`).
 
 pub mod bench;
+pub mod margin;
 pub mod merge;
 pub mod replay;
 pub mod run;
 pub mod sensitivity;
 pub mod simulate;
 pub mod validate;
+pub mod worst;
 
 use super::args::{BackendArgs, BackendKind};
 use crate::backend::cpu::CpuBackend;

@@ -114,6 +114,16 @@ fn print_report(report: &engine::RunReport) {
             report.chunks_computed,
             report.chunks_resumed
         );
+        let t = &report.timing;
+        println!(
+            "  time: validation {:.2} s; chunks {:.2} s (busy: prepare {:.2} s, integrate {:.2} s, write {:.2} s, overlapped); aggregation and publishing {:.2} s",
+            t.validate.as_secs_f64(),
+            t.wall.as_secs_f64(),
+            t.prepare.as_secs_f64(),
+            t.integrate.as_secs_f64(),
+            t.write.as_secs_f64(),
+            report.aggregate_s
+        );
     }
     print_headline(&report.aggregated);
     println!("wrote {}", report.out.display());
@@ -135,7 +145,7 @@ fn run_sequential(
     println!("  {}", rep.stopping.sentence());
     match (&rep.stopping.first_failure, r) {
         (Some(f), Rule::Demonstrate(p)) => Err(CliError::Failed(format!(
-            "not demonstrated: plant {} fails ({}), so a pass probability ≥ {p} is not shown at 95 % (output written to {})",
+            "not demonstrated: plant {} fails ({}), so a failure probability ≤ {p} is not shown at 95 % (output written to {})",
             f.plant,
             f.why,
             rep.run.out.display()
