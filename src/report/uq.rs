@@ -148,7 +148,8 @@ pub fn sobol_section(file: &SobolFile, figures: &[Figure]) -> Section {
          ST<sub>i</sub> (total, Jansen) the share it takes part in, interactions included; \
          ST<sub>i</sub> − S<sub>i</sub> is its interactions. Intervals: {c} % percentile bootstrap over the \
          base rows ({r} replicates, seed {s}); they assume independent rows, so over a Sobol base they are \
-         conservative. S<sub>i</sub> slightly below 0 is estimation noise around 0.</p>",
+         conservative. S<sub>i</sub> slightly below 0 is estimation noise around 0. Every index and \
+         interval is in <code>sobol.json</code>.</p>",
         d = file.parameters.len(),
         n = file.base,
         p = file.plants,
