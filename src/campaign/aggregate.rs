@@ -279,6 +279,9 @@ fn scatter_figures(
             String::new()
         };
         let title = format!("{} vs {}", top.metric, top.parameter);
+        // Only embedded (never a file of the output): re-encoded small, which keeps the
+        // report of 10⁵ plants and more under 5 MB (20 000 points compress poorly fast).
+        crate::report::pngopt::recompress(&png).map_err(io(&png))?;
         figures.push(Figure::from_png_file(&title, &caption, &png).map_err(io(&png))?);
     }
     Ok(figures)

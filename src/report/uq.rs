@@ -102,9 +102,14 @@ pub struct SobolParam {
     pub st_interval: [f64; 2],
 }
 
-/// Figures in the page's grid (`figs`), anchored `{prefix}-{n}`.
-fn figure_grid(h: &mut String, prefix: &str, figs: &[Figure]) {
-    h.push_str("<div class=\"figs\">\n");
+/// Figures in a grid of columns at least `min_px` wide (a column can be narrower only on a
+/// narrower window), anchored `{prefix}-{n}`: wide multi-panel charts one per row, so that
+/// their labels stay readable.
+fn figure_grid(h: &mut String, prefix: &str, figs: &[Figure], min_px: u32) {
+    let _ = writeln!(
+        h,
+        "<div class=\"figs\" style=\"grid-template-columns: repeat(auto-fill, minmax(min(100%, {min_px}px), 1fr))\">"
+    );
     let engine = base64::engine::general_purpose::STANDARD;
     for (i, f) in figs.iter().enumerate() {
         let _ = write!(
@@ -121,6 +126,10 @@ fn figure_grid(h: &mut String, prefix: &str, figs: &[Figure]) {
     }
     h.push_str("</div>\n");
 }
+
+/// Grid column widths (px): one figure per row; two per row on a wide window.
+const WIDE: u32 = 1000;
+const HALF: u32 = 560;
 
 fn section(id: &str, nav: &str, place: Place, html: String) -> Section {
     Section {
@@ -171,7 +180,7 @@ pub fn sobol_section(file: &SobolFile, figures: &[Figure]) -> Section {
             fmt_value(100.0 * pr.interval95[1])
         );
     }
-    figure_grid(&mut h, "sobol", figures);
+    figure_grid(&mut h, "sobol", figures, WIDE);
     let undefined: Vec<&SobolOutput> = file
         .outputs
         .iter()
@@ -262,7 +271,7 @@ pub fn prcc_section(
          diamonds: Spearman ρ.</p>",
         fmt_value(info.threshold)
     );
-    figure_grid(&mut h, "prcc", figures);
+    figure_grid(&mut h, "prcc", figures, WIDE);
     let without: Vec<String> = crate::metric::MetricColumn::all()
         .map(|c| c.to_string())
         .filter(|c| !prcc.iter().any(|p| p.metric == *c))
@@ -319,7 +328,7 @@ pub fn exceedance_section(figures: &[Figure], n: usize, epsilon: f64) -> Section
          are left out (they fail the spec).</p>",
         fmt_value(epsilon)
     );
-    figure_grid(&mut h, "exceedance", figures);
+    figure_grid(&mut h, "exceedance", figures, HALF);
     section("exceedance", "Exceedance", Place::AfterHistograms, h)
 }
 
@@ -329,7 +338,7 @@ pub fn matrix_section(figure: Option<Figure>, how: &str) -> Section {
     h.push_str("<h2 id=\"matrix\">Scatter-plot matrix</h2>\n");
     let _ = writeln!(h, "<p class=\"muted\">{}</p>", escape(how));
     if let Some(f) = figure {
-        figure_grid(&mut h, "matrix", std::slice::from_ref(&f));
+        figure_grid(&mut h, "matrix", std::slice::from_ref(&f), WIDE);
     }
     section("matrix", "Scatter matrix", Place::AfterSensitivity, h)
 }

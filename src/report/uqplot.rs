@@ -118,7 +118,8 @@ pub fn write_bar_panels(
         .max()
         .unwrap_or(0)
         .max(4) as u32;
-    let width = 450 * panels.len().max(1) as u32;
+    // One panel: wide enough for the figure's title and legend.
+    let width = (450 * panels.len().max(1) as u32).max(720);
     let height = 150 + rows * ROW_PX;
     let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
     root.fill(&WHITE).map_err(draw_err(path))?;

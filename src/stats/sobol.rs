@@ -107,6 +107,11 @@ fn estimate(y: &DesignOutputs<'_>, rows: &mut dyn Iterator<Item = usize>) -> Opt
     let d = y.ab.len();
     let rows: Vec<usize> = rows.collect();
     let n = rows.len() as f64;
+    // Constant outputs have V = 0 exactly, though c may be rounded off the value.
+    let first = y.a[rows[0]];
+    if rows.iter().all(|&j| y.a[j] == first && y.b[j] == first) {
+        return None;
+    }
     let c = rows.iter().map(|&j| y.a[j] + y.b[j]).sum::<f64>() / (2.0 * n);
     let var = rows
         .iter()
@@ -251,6 +256,15 @@ mod tests {
             a: &c,
             b: &c,
             ab: &ab,
+        };
+        assert_eq!(sobol_indices(&y, &boot()), Err(Undefined::Constant));
+        // A constant that c cannot represent exactly: (y − c)² would be ~1e-23, not 0.
+        let odd = vec![10747.567519523189; 336];
+        let ab_odd = vec![odd.clone()];
+        let y = DesignOutputs {
+            a: &odd,
+            b: &odd,
+            ab: &ab_odd,
         };
         assert_eq!(sobol_indices(&y, &boot()), Err(Undefined::Constant));
         let mut a = c.clone();
