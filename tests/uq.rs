@@ -288,3 +288,60 @@ fn demonstrate_stops_at_the_first_failure_and_names_it() {
         "refused before touching the output"
     );
 }
+
+#[test]
+fn diverged_plants_leave_the_metrics_without_indices_and_say_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("div");
+    // Ξ̂a adaptation gains above ≈ 0.3 destabilise the loop within milliseconds.
+    let o = run(&[
+        "sensitivity",
+        "scenarios/paper-mc.toml",
+        "--out",
+        out.to_str().unwrap(),
+        "--base",
+        "8",
+        "--set",
+        "uncertainty.\"controller.gamma2\"={ dist = \"uniform\", low = 0.0, high = 0.6, shared = true }",
+        "--set",
+        "spec.e_ult=1.2",
+    ]);
+    assert_eq!(o.status.code(), Some(0));
+    let (header, rows) = read_csv(&out.join("plants.csv"));
+    let div = header.iter().position(|h| h == "diverged").unwrap();
+    let diverged: Vec<usize> = rows
+        .iter()
+        .filter(|r| r[div] == "true")
+        .map(|r| r[0].parse().unwrap())
+        .collect();
+    assert!(!diverged.is_empty() && diverged.len() < rows.len());
+    let s = json(&out.join("sobol.json"));
+    for output in s["outputs"].as_array().unwrap() {
+        let name = output["output"].as_str().unwrap();
+        if name == "pass" {
+            assert!(
+                output["undefined"].is_null(),
+                "a diverged plant fails: {output}"
+            );
+            assert_eq!(output["indices"].as_array().unwrap().len(), 20);
+            continue;
+        }
+        let why = output["undefined"]
+            .as_str()
+            .unwrap_or_else(|| panic!("{name}"));
+        assert!(
+            why.contains(&format!("{} plants diverged", diverged.len())),
+            "{why}"
+        );
+        let named: Vec<usize> = output["diverged_plants"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|k| k.as_u64().unwrap() as usize)
+            .collect();
+        assert_eq!(named, diverged[..diverged.len().min(20)], "{name}");
+        assert!(output["indices"].as_array().unwrap().is_empty(), "{name}");
+    }
+    let html = String::from_utf8(read(&out.join("report.html"))).unwrap();
+    assert!(html.contains("Outputs without indices") && html.contains("plants diverged"));
+}
