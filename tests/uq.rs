@@ -345,3 +345,63 @@ fn diverged_plants_leave_the_metrics_without_indices_and_say_so() {
     let html = String::from_utf8(read(&out.join("report.html"))).unwrap();
     assert!(html.contains("Outputs without indices") && html.contains("plants diverged"));
 }
+
+#[test]
+fn shards_of_a_design_merge_into_the_same_sobol_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n);
+    let design = |out: &Path, shard: Option<&str>| {
+        let mut a = vec![
+            "sensitivity",
+            "scenarios/paper-mc.toml",
+            "--out",
+            out.to_str().unwrap(),
+            "--base",
+            "8",
+        ];
+        if let Some(s) = shard {
+            a.extend(["--shard", s]);
+        }
+        assert_eq!(run(&a).status.code(), Some(0));
+    };
+    design(&p("whole"), None);
+    design(&p("s0"), Some("0/2"));
+    design(&p("s1"), Some("1/2"));
+    assert!(
+        !p("s0").join("sobol.json").exists(),
+        "a shard has no indices"
+    );
+    let merge = |out: &Path| {
+        let o = bin()
+            .args([
+                "merge",
+                p("s0").to_str().unwrap(),
+                p("s1").to_str().unwrap(),
+            ])
+            .args(["--out", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    assert_eq!(merge(&p("merged")).0, Some(0));
+    for f in ["plants.csv", "summary.json", "sobol.json"] {
+        assert!(
+            read(&p("whole").join(f)) == read(&p("merged").join(f)),
+            "{f} differs"
+        );
+    }
+    // A row whose design tag was edited is refused.
+    let csv = p("s1").join("plants.csv");
+    let text = String::from_utf8(read(&csv)).unwrap();
+    let line = text.lines().nth(2).unwrap().to_string();
+    let (k, rest) = line.split_once(',').unwrap();
+    let (tag, rest) = rest.split_once(',').unwrap();
+    let swapped = format!("{k},{},{rest}", if tag == "A" { "B" } else { "A" });
+    std::fs::write(&csv, text.replacen(&line, &swapped, 1)).unwrap();
+    let (code, err) = merge(&p("tampered"));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("Saltelli design gives"), "{err}");
+}
