@@ -220,6 +220,38 @@ fn target_halfwidth_stops_at_a_chunk_boundary_like_a_fixed_size_run() {
         html.contains("Sequential run: stopped at"),
         "the report says how it stopped"
     );
+    // Killed after its second chunk, then resumed: the same output.
+    let again = dir.path().join("again");
+    let args = [
+        "run",
+        "scenarios/paper-mc.toml",
+        "--out",
+        again.to_str().unwrap(),
+        "--target-halfwidth",
+        "0.05",
+        "--set",
+        spec,
+    ];
+    let mut a: Vec<&str> = args.to_vec();
+    a.extend_from_slice(SMALL);
+    let killed = bin()
+        .args(&a)
+        .env("EDFJ_FAULT", "after-chunk-2")
+        .output()
+        .unwrap();
+    assert_eq!(killed.status.code(), None, "killed by SIGABRT");
+    assert!(!again.exists(), "nothing published");
+    let mut resume = args.to_vec();
+    resume.push("--resume");
+    assert_eq!(run(&resume).status.code(), Some(0));
+    for f in ["plants.csv", "summary.json", "stopping.json"] {
+        assert!(
+            read(&seq.join(f)) == read(&again.join(f)),
+            "{f} differs after a resume"
+        );
+    }
+    let m = json(&again.join("manifest.json"));
+    assert!(m["chunks_resumed"].as_u64().unwrap() >= 2, "{m}");
     let fixed = dir.path().join("fixed");
     let o = run(&[
         "run",
