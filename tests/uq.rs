@@ -171,6 +171,18 @@ fn sobol_json_equals_a_direct_computation_from_plants_csv() {
         checked += 1;
     }
     assert!(checked >= 10, "only {checked} outputs have indices");
+    // Any plant of the design replays (plant 5: AB:<the third parameter> of base row 0).
+    let o = bin()
+        .args(["replay", out.to_str().unwrap(), "--plant", "5", "--out"])
+        .arg(dir.path().join("replay"))
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && said.contains("metrics equal the stored ones"),
+        "{said}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let html = String::from_utf8(read(&out.join("report.html"))).unwrap();
     for want in ["Sobol", "PRCC", "exceedance", "sobol.json"] {
         assert!(html.contains(want), "report.html lacks {want}");

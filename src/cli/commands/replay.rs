@@ -108,7 +108,7 @@ fn plant_to_replay(
 ) -> Result<(Vec<f64>, RunParams, Row), CliError> {
     let columns = campaign.plan.columns().len();
     if let Command::Worst(_) = manifest.command {
-        let stored = stored_row(&a.campaign, "evaluations.csv", a.plant, columns)?;
+        let stored = stored_row(&a.campaign, "evaluations.csv", a.plant, columns, false)?;
         let params = campaign
             .plan
             .apply(&campaign.scenario.source, &stored.params)?;
@@ -121,7 +121,9 @@ fn plant_to_replay(
             a.plant
         )));
     }
-    let stored = stored_row(&a.campaign, "plants.csv", a.plant, columns)?;
+    // A Saltelli design's rows carry its `design` and `base` columns.
+    let design = campaign.plan.saltelli_base().is_some();
+    let stored = stored_row(&a.campaign, "plants.csv", a.plant, columns, design)?;
     let (values, params) = campaign.plant(a.plant)?;
     if values != stored.params {
         return Err(CliError::Failed(format!(
@@ -133,14 +135,20 @@ fn plant_to_replay(
 }
 
 /// Plant `plant`'s row of `campaign/file` (an error if this output does not cover it).
-fn stored_row(campaign: &Path, file: &str, plant: usize, n_params: usize) -> Result<Row, CliError> {
+fn stored_row(
+    campaign: &Path,
+    file: &str,
+    plant: usize,
+    n_params: usize,
+    design: bool,
+) -> Result<Row, CliError> {
     let plants_path = campaign.join(file);
     let f = std::fs::File::open(&plants_path).map_err(io_err(&plants_path))?;
     let key = plant.to_string();
     for line in std::io::BufReader::new(f).lines().skip(1) {
         let line = line.map_err(io_err(&plants_path))?;
         if line.split(',').next() == Some(key.as_str()) {
-            return table::parse_row(&line, n_params)
+            return table::parse_row_with_design(&line, n_params, design)
                 .map_err(|e| CliError::BadInput(format!("{}: {e}", plants_path.display())));
         }
     }
