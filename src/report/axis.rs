@@ -1,6 +1,6 @@
 //! Where a spec limit goes on a value axis: the axis follows the data, and a limit is drawn
-//! on it only when it lies near the data (within half the data's span beyond either end, in
-//! log10 units on a log axis). A limit farther out would squeeze the data into a sliver
+//! on it only when it lies near the data (within the data's span beyond either end, in log10
+//! units on a log axis: the data keep at least half the axis). A limit farther out would squeeze the data into a sliver
 //! (`i_max` of joint 3: 25–28 A against a 300 A limit), so it is drawn as an arrow at the
 //! edge of the plot, pointing towards it, labelled with its value.
 
@@ -12,7 +12,7 @@ use super::number::fmt_value;
 
 /// How far beyond the data a limit may lie and still be drawn on the axis, as a fraction
 /// of the data's span (in log10 units on a log axis).
-pub const NEAR: f64 = 0.5;
+pub const NEAR: f64 = 1.0;
 
 /// A limit's place relative to an axis over the data.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -200,6 +200,11 @@ mod tests {
         assert_eq!(
             place_limit(5.0, 5.0, Some(5.2), false),
             LimitMark::Inside(5.2)
+        );
+        // e_ult of joint 2 after 0.1 s: data 0.65–1.23 rad keep two thirds of the axis.
+        assert_eq!(
+            place_limit(0.65, 1.23, Some(0.35), false),
+            LimitMark::Inside(0.35)
         );
         assert_eq!(place_limit(1.0, 2.0, None, false), LimitMark::None);
         assert_eq!(include(25.0, 28.0, LimitMark::Inside(29.0)), (25.0, 29.0));
