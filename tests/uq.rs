@@ -6,6 +6,7 @@
 mod common;
 
 use common::{bin, read_csv};
+use parquet::file::reader::{FileReader, SerializedFileReader};
 use std::collections::HashMap;
 use std::path::Path;
 use std::process::Output;
@@ -171,6 +172,30 @@ fn sobol_json_equals_a_direct_computation_from_plants_csv() {
         checked += 1;
     }
     assert!(checked >= 10, "only {checked} outputs have indices");
+    // plants.parquet has the same columns, design tags and base rows included.
+    let pq = std::fs::File::open(out.join("plants.parquet")).unwrap();
+    let pq = SerializedFileReader::new(pq).unwrap();
+    let names: Vec<String> = pq
+        .metadata()
+        .file_metadata()
+        .schema_descr()
+        .columns()
+        .iter()
+        .map(|c| c.name().to_string())
+        .collect();
+    assert_eq!(names, header);
+    for (row, csv) in pq.get_row_iter(None).unwrap().zip(&rows) {
+        let row = row.unwrap();
+        let cells: Vec<String> = row
+            .get_column_iter()
+            .take(3)
+            .map(|(_, f)| f.to_string())
+            .collect();
+        assert_eq!(
+            cells,
+            [csv[0].clone(), format!("\"{}\"", csv[1]), csv[2].clone()]
+        );
+    }
     // Any plant of the design replays (plant 5: AB:<the third parameter> of base row 0).
     let o = bin()
         .args(["replay", out.to_str().unwrap(), "--plant", "5", "--out"])
