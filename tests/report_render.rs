@@ -266,6 +266,7 @@ fn build_report(dir: &Path) -> (PathBuf, usize) {
             seed: 20240611,
             method: "random".into(),
             wall_time_s: 83.4,
+            notes: Vec::new(),
         },
         summary: Summary {
             scenario_sha256: "sha256:0123456789abcdef".into(),
@@ -280,10 +281,13 @@ fn build_report(dir: &Path) -> (PathBuf, usize) {
             worst: rows,
             worst_ranked_by: "largest e_ult / limit over the joints (diverged first)".into(),
             sensitivity,
+            prcc_plants: 0,
+            prcc: Vec::new(),
         },
         histograms,
         scatters,
         notes: vec!["Synthetic data for the report test.".into()],
+        sections: Vec::new(),
     };
     let page = dir.join("report.html");
     write_report(&data, &page).unwrap();

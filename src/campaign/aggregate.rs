@@ -21,6 +21,7 @@
 //! Because everything is computed from the numbers of `plants.csv` (shortest round-trip
 //! text), an unsharded run and a merge of shards produce the same bytes.
 
+use super::analysis::ColumnTail;
 use super::error::{file_err, io, CampaignError};
 use super::ranking::{self, Mask, MetricRanks};
 use super::rows::{self, Columns};
@@ -56,17 +57,19 @@ pub fn aggregate(
     let spec = c.plan.spec();
     let params = c.plan.columns();
     let dir = stage.path(COLUMNS_DIR);
-    let streamed = rows::stream(stage, dir, inputs, &params, &range, spec)?;
+    let streamed = rows::stream(stage, dir, inputs, &c.plan, &range)?;
     fault::point("after-plants-csv");
     // The last Parquet row group's buffers.
     release_freed_memory();
     let cols = &streamed.columns;
     let n = range.len();
-    let (metrics, histograms, ranks) = column_statistics(stage, cols, spec, n)?;
+    let (metrics, histograms, ranks, tails) = column_statistics(stage, cols, spec, n)?;
     release_freed_memory();
     let sensitivity = ranking::rank_parameters(cols, &params, &ranks)?;
     release_freed_memory();
     let scatters = scatter_figures(stage, cols, &params, &sensitivity, spec, n)?;
+    let analysis = super::analysis::analyse(stage, cols, c, &range, &sensitivity, &tails)?;
+    release_freed_memory();
     let summary = Summary {
         scenario_sha256: c.hash.clone(),
         first_plant: range.start,
@@ -76,6 +79,8 @@ pub fn aggregate(
         worst: streamed.worst.entries(&params),
         worst_ranked_by: rows::ranked_by(spec),
         sensitivity,
+        prcc_plants: analysis.prcc_plants,
+        prcc: analysis.prcc,
     };
     let sp = stage.path("summary.json");
     let text =
@@ -87,7 +92,11 @@ pub fn aggregate(
         summary,
         histograms,
         scatters,
-        notes: report_notes(c.plan.plants(), &range),
+        notes: report_notes(c.plan.plants(), &range)
+            .into_iter()
+            .chain(analysis.notes)
+            .collect(),
+        sections: analysis.sections,
     };
     let rp = stage.path("report.html");
     html::write_report(&report, &rp).map_err(io(&rp))?;
@@ -112,16 +121,24 @@ pub fn read_summary(dir: &Path) -> Result<Headline, CampaignError> {
 // ---------------------------------------------------------------------------------------
 // 2. Statistics and figures
 
-/// Statistics, `histograms/<column>.csv` and `.png` and the rank file of every metric
-/// column, each column sorted once and loaded alone; as many columns at a time as
-/// [`ranking::AGGREGATE_MEMORY`] allows.
+/// Statistics, `histograms/<column>.csv` and `.png`, the rank file and the exceedance
+/// curve of every metric column, each column sorted once and loaded alone; as many columns
+/// at a time as [`ranking::AGGREGATE_MEMORY`] allows.
 #[allow(clippy::type_complexity)]
 fn column_statistics(
     stage: &Staged,
     cols: &Columns,
     spec: &Spec,
     n: usize,
-) -> Result<(Vec<ColumnStats>, Vec<Figure>, Vec<MetricRanks>), CampaignError> {
+) -> Result<
+    (
+        Vec<ColumnStats>,
+        Vec<Figure>,
+        Vec<MetricRanks>,
+        Vec<ColumnTail>,
+    ),
+    CampaignError,
+> {
     let at_once = ranking::columns_at_once(n);
     let all: Vec<MetricColumn> = MetricColumn::all().collect();
     let mut out = Vec::with_capacity(all.len());
@@ -136,22 +153,24 @@ fn column_statistics(
     let mut stats = Vec::with_capacity(out.len());
     let mut figures = Vec::with_capacity(out.len());
     let mut ranks = Vec::with_capacity(out.len());
-    for (s, f, r) in out {
+    let mut tails = Vec::with_capacity(out.len());
+    for (s, f, r, t) in out {
         stats.push(s);
         figures.push(f);
         ranks.push(r);
+        tails.push(t);
     }
-    Ok((stats, figures, ranks))
+    Ok((stats, figures, ranks, tails))
 }
 
-/// One metric column: statistics, histogram and ranks from one sort.
+/// One metric column: statistics, histogram, ranks and exceedance curve from one sort.
 fn one_column(
     stage: &Staged,
     cols: &Columns,
     spec: &Spec,
     n: usize,
     col: MetricColumn,
-) -> Result<(ColumnStats, Figure, MetricRanks), CampaignError> {
+) -> Result<(ColumnStats, Figure, MetricRanks, ColumnTail), CampaignError> {
     // At most 28 bytes per plant at once: the column and its sort keys, then the keys, the
     // sorted values and their positions.
     let mut finite = cols.metric(col)?;
@@ -166,6 +185,7 @@ fn one_column(
     let mean = ranking::write_ranks(&file, &order, &sorted)?;
     drop(order);
     let limit = spec.limit_of(col);
+    let tail = ColumnTail::from_sorted(col, &sorted, limit);
     let figure = histogram_figure(stage, col, &sorted, &s, limit, n)?;
     let ranks = MetricRanks {
         column: col,
@@ -174,7 +194,7 @@ fn one_column(
         mean: mean.unwrap_or(f64::NAN),
         file: mean.map(|_| file),
     };
-    Ok((ColumnStats::new(col, limit, s), figure, ranks))
+    Ok((ColumnStats::new(col, limit, s), figure, ranks, tail))
 }
 
 /// The histogram of a column from its sorted finite values.
@@ -264,6 +284,9 @@ fn scatter_figures(
             String::new()
         };
         let title = format!("{} vs {}", top.metric, top.parameter);
+        // Only embedded (never a file of the output): re-encoded small, which keeps the
+        // report of 10⁵ plants and more under 5 MB (20 000 points compress poorly fast).
+        crate::report::pngopt::recompress(&png).map_err(io(&png))?;
         figures.push(Figure::from_png_file(&title, &caption, &png).map_err(io(&png))?);
     }
     Ok(figures)

@@ -165,6 +165,49 @@ fn count_lines(path: &Path) -> std::io::Result<usize> {
     Ok(std::fs::read(path)?.iter().filter(|&&b| b == b'\n').count())
 }
 
+/// The chunk `r` of `plan` is finished in `work` (what `--resume` keeps).
+pub fn chunk_finished(
+    plan: &RunPlan,
+    work: &Path,
+    r: &Range<usize>,
+) -> Result<bool, CampaignError> {
+    chunk_done(work, r, plan.cols)
+}
+
+/// The rows of the finished chunk `r` of `work` (from its `.bin`, [`chunkfile`]; without
+/// `design` tags); the hook of [`super::sequential`], which decides after each chunk
+/// whether to stop.
+pub fn chunk_rows(
+    c: &Campaign,
+    work: &Path,
+    r: &Range<usize>,
+) -> Result<Vec<super::table::Row>, CampaignError> {
+    let bin = chunk_paths(work, r.start).1;
+    let bytes = std::fs::read(&bin).map_err(io(&bin))?;
+    let dims = c.plan.dims();
+    let chunk =
+        chunkfile::Chunk::parse(&bytes, r.len(), dims + MetricColumn::COUNT).ok_or_else(|| {
+            CampaignError::Mismatch(format!(
+                "{}: not the numbers of plants {}..{} (damaged or of another run)",
+                bin.display(),
+                r.start,
+                r.end
+            ))
+        })?;
+    Ok(r.clone()
+        .enumerate()
+        .map(|(i, plant)| super::table::Row {
+            plant,
+            params: (0..dims).map(|p| chunk.value(p, i)).collect(),
+            metrics: std::array::from_fn(|m| chunk.value(dims + m, i)),
+            diverged: chunk.diverged(i),
+            t_diverged: chunk.t_diverged(i),
+            pass: chunk.pass(i),
+            design: None,
+        })
+        .collect())
+}
+
 /// The chunk `r` is finished in `work`: its `.csv` has one line per plant and its `.bin`
 /// the size and header of `cols` columns ([`chunkfile`]).
 fn chunk_done(work: &Path, r: &Range<usize>, cols: usize) -> Result<bool, CampaignError> {
@@ -421,7 +464,7 @@ pub fn validate_plants(
 
 /// Creates the work directory and records the run's identity in it (atomically; a resumed
 /// run keeps the file it found).
-fn record_progress(plan: &RunPlan, out: &mut OutDir) -> Result<PathBuf, CampaignError> {
+pub fn record_progress(plan: &RunPlan, out: &mut OutDir) -> Result<PathBuf, CampaignError> {
     let work = out.create_work().map_err(io(out.work()))?;
     let pj = work.join(PROGRESS);
     if pj.exists() {
@@ -508,6 +551,41 @@ pub fn finish(
     counts: ChunkCounts,
     start: Instant,
 ) -> Result<RunReport, CampaignError> {
+    finish_with(
+        c,
+        backend,
+        plan,
+        opts,
+        out,
+        counts,
+        start,
+        &Annex::default(),
+    )
+}
+
+/// What a caller driving the engine adds to its output (e.g. [`super::sequential`]'s
+/// stopping record): files written into the stage beside the aggregates, and notes shown
+/// under the report's header.
+#[derive(Clone, Debug, Default)]
+pub struct Annex {
+    /// (file name in the output, contents).
+    pub files: Vec<(String, Vec<u8>)>,
+    /// Lines for the report's notes.
+    pub notes: Vec<String>,
+}
+
+/// [`finish`] with an [`Annex`].
+#[allow(clippy::too_many_arguments)]
+pub fn finish_with(
+    c: &Campaign,
+    backend: &dyn Backend,
+    plan: &RunPlan,
+    opts: &RunOptions,
+    out: &mut OutDir,
+    counts: ChunkCounts,
+    start: Instant,
+    annex: &Annex,
+) -> Result<RunReport, CampaignError> {
     let work = out.work();
     let agg_start = Instant::now();
     let stage = out.stage().map_err(io(&work))?;
@@ -527,8 +605,13 @@ pub fn finish(
         seed: c.plan.seed(),
         method: c.plan.method().as_str().to_string(),
         wall_time_s: start.elapsed().as_secs_f64(),
+        notes: annex.notes.clone(),
     };
     let aggregated = aggregate::aggregate(&stage, &inputs, c, plan.range.clone(), info)?;
+    for (name, bytes) in &annex.files {
+        let p = stage.path(name);
+        std::fs::write(&p, bytes).map_err(io(&p))?;
+    }
     let scn_path = stage.path("scenario.toml");
     std::fs::write(&scn_path, c.scenario_toml()?).map_err(io(&scn_path))?;
     let wall = start.elapsed().as_secs_f64();

@@ -31,8 +31,10 @@
 use super::error::{io, CampaignError};
 use super::table::{self, ColumnKind};
 use crate::metric::MetricColumn;
-use parquet::basic::{Compression, Encoding, GzipLevel, Repetition, Type as Physical};
-use parquet::data_type::{BoolType, DataType, DoubleType, Int64Type};
+use parquet::basic::{
+    Compression, ConvertedType, Encoding, GzipLevel, Repetition, Type as Physical,
+};
+use parquet::data_type::{BoolType, ByteArray, ByteArrayType, DataType, DoubleType, Int64Type};
 use parquet::errors::ParquetError;
 use parquet::file::properties::{WriterProperties, WriterVersion};
 use parquet::file::writer::{SerializedFileWriter, SerializedRowGroupWriter};
@@ -53,6 +55,9 @@ pub const GZIP_LEVEL: u32 = 1;
 #[derive(Default)]
 struct Group {
     plant: Vec<i64>,
+    /// A `saltelli` campaign's `design` tags and `base` rows (empty otherwise).
+    design: Vec<ByteArray>,
+    base: Vec<i64>,
     /// The sampled parameters, then the metric columns (a metric only for plants that did
     /// not diverge: the others are null).
     numbers: Vec<Vec<f64>>,
@@ -76,25 +81,33 @@ fn parquet_err(p: &Path) -> impl Fn(ParquetError) -> CampaignError + '_ {
 }
 
 impl PlantsParquet {
-    /// Creates `path` for a table with these sampled columns.
-    pub fn create(path: &Path, param_columns: &[String]) -> Result<Self, CampaignError> {
-        Self::with_row_group(path, param_columns, ROW_GROUP)
+    /// Creates `path` for a table with these sampled columns (and the `design` and `base`
+    /// columns of a `saltelli` campaign when `design`).
+    pub fn create(
+        path: &Path,
+        param_columns: &[String],
+        design: bool,
+    ) -> Result<Self, CampaignError> {
+        Self::with_row_group(path, param_columns, design, ROW_GROUP)
     }
 
     /// [`create`](Self::create) with row groups of `group_rows` plants (tests use small ones).
     fn with_row_group(
         path: &Path,
         param_columns: &[String],
+        design: bool,
         group_rows: usize,
     ) -> Result<Self, CampaignError> {
-        let columns = table::columns(param_columns);
+        let columns = table::columns_with_design(param_columns, design);
         let err = parquet_err(path);
         let fields = columns
             .iter()
             .map(|(name, kind)| {
                 let (physical, repetition) = parquet_type(*kind);
+                let text = (*kind == ColumnKind::Design).then_some(ConvertedType::UTF8);
                 Type::primitive_type_builder(name, physical)
                     .with_repetition(repetition)
+                    .with_converted_type(text.unwrap_or(ConvertedType::NONE))
                     .build()
                     .map(Arc::new)
             })
@@ -140,10 +153,12 @@ impl PlantsParquet {
 
     /// Appends plant `plant`'s row: `number(c)` is numeric column `c` (the sampled
     /// parameters, then the metric columns, as in [`super::chunkfile`]); a diverged plant's
-    /// metrics are not asked for (they are null). Plants must come in order.
+    /// metrics are not asked for (they are null); `design`: its tag and base row in a
+    /// `saltelli` campaign. Plants must come in order.
     pub fn push(
         &mut self,
         plant: usize,
+        design: Option<(String, usize)>,
         number: impl Fn(usize) -> f64,
         diverged: bool,
         t_diverged: Option<f64>,
@@ -151,6 +166,10 @@ impl PlantsParquet {
     ) -> Result<(), CampaignError> {
         let g = &mut self.group;
         g.plant.push(plant as i64);
+        if let Some((tag, base)) = design {
+            g.design.push(ByteArray::from(tag.into_bytes()));
+            g.base.push(base as i64);
+        }
         for (c, col) in g.numbers.iter_mut().enumerate() {
             if c < self.n_params || !diverged {
                 col.push(number(c));
@@ -187,6 +206,8 @@ impl PlantsParquet {
         for kind in &self.kinds {
             let r = match kind {
                 ColumnKind::Plant => column::<Int64Type, _>(&mut rg, &g.plant, None),
+                ColumnKind::Design => column::<ByteArrayType, _>(&mut rg, &g.design, None),
+                ColumnKind::Base => column::<Int64Type, _>(&mut rg, &g.base, None),
                 ColumnKind::Parameter => column::<DoubleType, _>(&mut rg, next(&mut numbers), None),
                 ColumnKind::Metric => {
                     column::<DoubleType, _>(&mut rg, next(&mut numbers), Some(&metric_defs))
@@ -200,6 +221,8 @@ impl PlantsParquet {
         rg.close().map_err(&err)?;
         // The buffers' capacity is kept for the next group.
         g.plant.clear();
+        g.design.clear();
+        g.base.clear();
         g.numbers.iter_mut().for_each(Vec::clear);
         g.diverged.clear();
         g.t_diverged.clear();
@@ -212,7 +235,8 @@ impl PlantsParquet {
 /// The Parquet type of a column of this kind (see the module docs).
 fn parquet_type(kind: ColumnKind) -> (Physical, Repetition) {
     match kind {
-        ColumnKind::Plant => (Physical::INT64, Repetition::REQUIRED),
+        ColumnKind::Plant | ColumnKind::Base => (Physical::INT64, Repetition::REQUIRED),
+        ColumnKind::Design => (Physical::BYTE_ARRAY, Repetition::REQUIRED),
         ColumnKind::Parameter => (Physical::DOUBLE, Repetition::REQUIRED),
         ColumnKind::Metric | ColumnKind::TDiverged => (Physical::DOUBLE, Repetition::OPTIONAL),
         ColumnKind::Diverged => (Physical::BOOLEAN, Repetition::REQUIRED),
@@ -275,10 +299,10 @@ mod tests {
     }
 
     fn write(path: &Path, params: &[String], plants: std::ops::Range<usize>, group: usize) {
-        let mut w = PlantsParquet::with_row_group(path, params, group).unwrap();
+        let mut w = PlantsParquet::with_row_group(path, params, false, group).unwrap();
         for k in plants {
             let t = diverged(k).then_some(k as f64 * 1e-4);
-            w.push(k, |c| number(k, c), diverged(k), t, pass(k))
+            w.push(k, None, |c| number(k, c), diverged(k), t, pass(k))
                 .unwrap();
         }
         w.finish().unwrap();

@@ -105,9 +105,10 @@ fn write(c: &Campaign, work: &Path, d: &Done, written: &mut usize) -> Result<(),
             .collect();
         let mut text = String::with_capacity(n * (16 * (dims + 18)));
         for (j, k) in r.clone().enumerate() {
-            table::write_row(
+            table::write_row_with_design(
                 &mut text,
                 k,
+                c.plan.design(k).as_ref(),
                 &values[j * dims..(j + 1) * dims],
                 &metrics[j],
                 passes[j],

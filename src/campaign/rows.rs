@@ -15,6 +15,7 @@ use super::error::{io, CampaignError};
 use super::parquetfile::{self, PlantsParquet};
 use super::spec::Spec;
 use super::table::{self, Row};
+use super::CampaignPlan;
 use crate::metric::{Metric, MetricColumn};
 use crate::report::output::{fault, Staged};
 use crate::report::summary::{Headline, PassRate, SpecThreshold, WorstPlant};
@@ -83,11 +84,11 @@ pub fn stream(
     stage: &Staged,
     dir: PathBuf,
     inputs: &[Input],
-    params: &[String],
+    plan: &CampaignPlan,
     range: &Range<usize>,
-    spec: &Spec,
 ) -> Result<Streamed, CampaignError> {
-    let header = table::header(params);
+    let params = &plan.columns();
+    let header = table::header_with_design(params, plan.saltelli_base().is_some());
     let plants_path = stage.path("plants.csv");
     fault::io("stage").map_err(io(&plants_path))?;
     let file = std::fs::File::create(&plants_path).map_err(io(&plants_path))?;
@@ -95,7 +96,11 @@ pub fn stream(
     writeln!(out, "{header}").map_err(io(&plants_path))?;
     let mut out = Sinks {
         csv: out,
-        parquet: PlantsParquet::create(&stage.path(parquetfile::FILE), params)?,
+        parquet: PlantsParquet::create(
+            &stage.path(parquetfile::FILE),
+            params,
+            plan.saltelli_base().is_some(),
+        )?,
     };
     let mut s = Streamed {
         columns: Columns::new(dir, params.len())?,
@@ -106,16 +111,9 @@ pub fn stream(
     let mut expected = range.start;
     for input in inputs {
         match input {
-            Input::Rows(path) => stream_rows(
-                &mut s,
-                &mut out,
-                path,
-                &header,
-                params.len(),
-                range,
-                spec,
-                &mut expected,
-            )?,
+            Input::Rows(path) => {
+                stream_rows(&mut s, &mut out, path, &header, plan, range, &mut expected)?
+            }
             Input::Chunk {
                 rows,
                 numbers,
@@ -129,7 +127,7 @@ pub fn stream(
                         plants.end
                     )));
                 }
-                stream_chunk(&mut s, &mut out, rows, numbers, plants, params.len(), spec)?;
+                stream_chunk(&mut s, &mut out, rows, numbers, plants, plan)?;
                 expected = plants.end;
             }
         }
@@ -159,9 +157,9 @@ fn stream_chunk(
     rows: &Path,
     numbers: &Path,
     plants: &Range<usize>,
-    n_params: usize,
-    spec: &Spec,
+    plan: &CampaignPlan,
 ) -> Result<(), CampaignError> {
+    let (n_params, spec) = (plan.dims(), plan.spec());
     // Concatenated by the kernel where it can (copy_file_range), not through memory.
     out.csv.flush().map_err(io(rows))?;
     let mut src = std::fs::File::open(rows).map_err(io(rows))?;
@@ -186,6 +184,7 @@ fn stream_chunk(
         let pass = chunk.pass(r);
         out.parquet.push(
             plant,
+            plan.design(plant),
             |c| chunk.value(c, r),
             diverged,
             chunk.t_diverged(r),
@@ -205,23 +204,26 @@ fn stream_chunk(
             diverged,
             t_diverged: key.t_diverged,
             pass,
+            design: None,
         });
     }
     Ok(())
 }
 
-/// A shard's `plants.csv`: header and every row checked.
-#[allow(clippy::too_many_arguments)]
+/// A shard's `plants.csv`: header and every row checked (a `saltelli` row's `design` and
+/// `base` too).
 fn stream_rows(
     s: &mut Streamed,
     out: &mut Sinks,
     path: &Path,
     header: &str,
-    n_params: usize,
+    plan: &CampaignPlan,
     range: &Range<usize>,
-    spec: &Spec,
     expected: &mut usize,
 ) -> Result<(), CampaignError> {
+    let spec = plan.spec();
+    let n_params = plan.dims();
+    let design = plan.saltelli_base().is_some();
     let f = std::fs::File::open(path).map_err(io(path))?;
     let mut lines = BufReader::with_capacity(1 << 18, f).lines();
     check_header(&mut lines, path, header)?;
@@ -230,11 +232,12 @@ fn stream_rows(
         if line.is_empty() {
             continue;
         }
-        let row = table::parse_row(&line, n_params).map_err(|e| {
+        let row = table::parse_row_with_design(&line, n_params, design).map_err(|e| {
             CampaignError::Mismatch(format!("{} line {}: {e}", path.display(), ln + 2))
         })?;
         check_plant(&row, *expected, range, path)?;
         check_row(&row, spec, path)?;
+        check_design(&row, plan, path)?;
         *expected += 1;
         out.csv
             .write_all(line.as_bytes())
@@ -242,6 +245,7 @@ fn stream_rows(
             .map_err(io(path))?;
         out.parquet.push(
             row.plant,
+            row.design.clone(),
             |c| match c.checked_sub(n_params) {
                 None => row.params[c],
                 Some(m) => row.metrics[m],
@@ -353,6 +357,30 @@ fn check_row(row: &Row, spec: &Spec, path: &Path) -> Result<(), CampaignError> {
         )));
     }
     Ok(())
+}
+
+/// A `saltelli` row's `design` and `base` must be its plant's (and other rows have none).
+fn check_design(row: &Row, plan: &CampaignPlan, path: &Path) -> Result<(), CampaignError> {
+    let want = plan.design(row.plant);
+    if row.design == want {
+        return Ok(());
+    }
+    Err(CampaignError::Mismatch(format!(
+        "{}: plant {}: design {:?}, but the campaign's Saltelli design gives {:?}; the file was not written by edfj-mc or was edited",
+        path.display(),
+        row.plant,
+        row.design,
+        want
+    )))
+}
+
+impl super::analysis::ColumnSource for Columns {
+    fn param(&self, p: usize) -> Result<Vec<f64>, CampaignError> {
+        Columns::param(self, p)
+    }
+    fn metric(&self, c: MetricColumn) -> Result<Vec<f64>, CampaignError> {
+        Columns::metric(self, c)
+    }
 }
 
 /// Column files of the numeric columns: the sampled parameters, then the metric columns.

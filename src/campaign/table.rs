@@ -6,6 +6,10 @@
 //! exact `f64` values; the metrics of a diverged plant are left blank (they describe a
 //! trajectory cut short and must not enter error statistics), and `pass` is blank when the
 //! scenario has no `[spec]`.
+//!
+//! A `saltelli` campaign's rows carry two more columns after `plant`
+//! ([`DESIGN_COLUMNS`]): the plant's `design` block (`A`, `B`, `AB:<parameter>`) and its
+//! `base` index ([`super::saltelli`]).
 
 use crate::metric::{column_names, column_values, ColumnValues, MetricColumn};
 use crate::sim::metrics::RunMetrics;
@@ -26,6 +30,10 @@ const TRAILING: [(&str, ColumnKind); 3] = [
 pub enum ColumnKind {
     /// `plant`: the plant's global index, an integer, never blank.
     Plant,
+    /// `design` (a `saltelli` campaign): the plant's block, `A`, `B` or `AB:<parameter>`.
+    Design,
+    /// `base` (a `saltelli` campaign): the plant's base row, an integer.
+    Base,
     /// A sampled parameter: a number, never blank.
     Parameter,
     /// A metric column: a number, blank for a diverged plant.
@@ -40,7 +48,16 @@ pub enum ColumnKind {
 
 /// The columns of `plants.csv` for these sampled columns, in order, with their kinds.
 pub fn columns(param_columns: &[String]) -> Vec<(String, ColumnKind)> {
+    columns_with_design(param_columns, false)
+}
+
+/// [`columns`], with the [`DESIGN_COLUMNS`] after `plant` when `design`.
+pub fn columns_with_design(param_columns: &[String], design: bool) -> Vec<(String, ColumnKind)> {
     let mut cols = vec![(PLANT.to_string(), ColumnKind::Plant)];
+    if design {
+        cols.push((DESIGN_COLUMNS[0].to_string(), ColumnKind::Design));
+        cols.push((DESIGN_COLUMNS[1].to_string(), ColumnKind::Base));
+    }
     cols.extend(
         param_columns
             .iter()
@@ -51,22 +68,61 @@ pub fn columns(param_columns: &[String]) -> Vec<(String, ColumnKind)> {
     cols
 }
 
+/// The columns after `plant` of a `saltelli` campaign's rows.
+pub const DESIGN_COLUMNS: [&str; 2] = ["design", "base"];
+
 /// The header of `plants.csv` for these sampled columns.
 pub fn header(param_columns: &[String]) -> String {
-    let names: Vec<String> = columns(param_columns).into_iter().map(|(n, _)| n).collect();
+    header_with_design(param_columns, false)
+}
+
+/// The header of `plants.csv`, with the [`DESIGN_COLUMNS`] when `design`.
+pub fn header_with_design(param_columns: &[String], design: bool) -> String {
+    let names: Vec<String> = columns_with_design(param_columns, design)
+        .into_iter()
+        .map(|(n, _)| n)
+        .collect();
     names.join(",")
 }
 
 /// One CSV line (with its newline).
 pub fn row(plant: usize, params: &[f64], m: &RunMetrics, pass: Option<bool>) -> String {
+    row_with_design(plant, None, params, m, pass)
+}
+
+/// One CSV line (with its newline), with the `design` tag and `base` index of a `saltelli`
+/// campaign's plant when `design` is given.
+pub fn row_with_design(
+    plant: usize,
+    design: Option<&(String, usize)>,
+    params: &[f64],
+    m: &RunMetrics,
+    pass: Option<bool>,
+) -> String {
     let mut s = String::with_capacity(512);
-    write_row(&mut s, plant, params, m, pass);
+    write_row_with_design(&mut s, plant, design, params, m, pass);
     s
 }
 
 /// Appends one CSV line (with its newline) to `s`: [`row`] without an allocation per row.
 pub fn write_row(s: &mut String, plant: usize, params: &[f64], m: &RunMetrics, pass: Option<bool>) {
+    write_row_with_design(s, plant, None, params, m, pass);
+}
+
+/// Appends one CSV line (with its newline) to `s`: [`row_with_design`] without an
+/// allocation per row.
+pub fn write_row_with_design(
+    s: &mut String,
+    plant: usize,
+    design: Option<&(String, usize)>,
+    params: &[f64],
+    m: &RunMetrics,
+    pass: Option<bool>,
+) {
     let _ = write!(s, "{plant}");
+    if let Some((tag, base)) = design {
+        let _ = write!(s, ",{tag},{base}");
+    }
     for v in params {
         let _ = write!(s, ",{v:?}");
     }
@@ -108,6 +164,8 @@ pub struct Row {
     pub t_diverged: Option<f64>,
     /// Pass against the spec (None without a spec).
     pub pass: Option<bool>,
+    /// The `design` tag and `base` index (a `saltelli` campaign's row).
+    pub design: Option<(String, usize)>,
 }
 
 fn num(field: &str, what: &str) -> Result<f64, String> {
@@ -122,14 +180,31 @@ fn num(field: &str, what: &str) -> Result<f64, String> {
 
 /// Parses one line written by [`row`] for a table of `n_params` sampled columns.
 pub fn parse_row(line: &str, n_params: usize) -> Result<Row, String> {
-    let f: Vec<&str> = line.trim_end_matches(['\n', '\r']).split(',').collect();
-    let expected = 1 + n_params + MetricColumn::COUNT + TRAILING.len();
+    parse_row_with_design(line, n_params, false)
+}
+
+/// Parses one line written by [`row_with_design`]; `design`: the row has the
+/// [`DESIGN_COLUMNS`].
+pub fn parse_row_with_design(line: &str, n_params: usize, design: bool) -> Result<Row, String> {
+    let mut f: Vec<&str> = line.trim_end_matches(['\n', '\r']).split(',').collect();
+    let tags = if design { DESIGN_COLUMNS.len() } else { 0 };
+    let expected = 1 + tags + n_params + MetricColumn::COUNT + TRAILING.len();
     if f.len() != expected {
         return Err(format!("expected {expected} fields, found {}", f.len()));
     }
     let plant = f[0]
         .parse()
         .map_err(|_| format!("plant index `{}` is not an integer", f[0]))?;
+    let design = if design {
+        let base = f[2]
+            .parse()
+            .map_err(|_| format!("base index `{}` is not an integer", f[2]))?;
+        let tag = f[1].to_string();
+        f.drain(1..1 + tags);
+        Some((tag, base))
+    } else {
+        None
+    };
     let params = f[1..1 + n_params]
         .iter()
         .map(|v| num(v, "parameter"))
@@ -159,6 +234,7 @@ pub fn parse_row(line: &str, n_params: usize) -> Result<Row, String> {
         diverged,
         t_diverged: if t.is_nan() { None } else { Some(t) },
         pass: b(pass, "pass")?,
+        design,
     })
 }
 
@@ -198,6 +274,17 @@ mod tests {
             header(&["a_1".into()]).split(',').count(),
             1 + 1 + MetricColumn::COUNT + 3
         );
+        let tag = ("AB:x_2".to_string(), 17);
+        let line = row_with_design(3, Some(&tag), &[0.25, 2.0], &m, Some(false));
+        assert!(line.starts_with("3,AB:x_2,17,0.25,2.0,"), "{line}");
+        let r = parse_row_with_design(&line, 2, true).unwrap();
+        assert_eq!(r.design, Some(tag), "{line}");
+        assert_eq!((r.plant, r.params.clone()), (3, vec![0.25, 2.0]));
+        assert!(
+            parse_row(&line, 2).is_err(),
+            "a tagged row is not an untagged one"
+        );
+        assert!(header_with_design(&["a".into()], true).starts_with("plant,design,base,a,"));
         let kinds: Vec<ColumnKind> = columns(&["a_1".into()]).iter().map(|c| c.1).collect();
         assert_eq!(kinds[..2], [ColumnKind::Plant, ColumnKind::Parameter]);
         assert!(kinds[2..2 + MetricColumn::COUNT]

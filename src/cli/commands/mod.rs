@@ -6,6 +6,7 @@ pub mod margin;
 pub mod merge;
 pub mod replay;
 pub mod run;
+pub mod sensitivity;
 pub mod simulate;
 pub mod validate;
 pub mod worst;
