@@ -63,7 +63,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     while n < n_end {
         let t = f32(n) * h;
         for (var s = 0u; s < 4u; s++) {
-            let r = rhs(t + select(select(half, h, s == 3u), 0.0, s == 0u), xs, mu, c);
+            // rk4::STAGE_SUM_WEIGHTS: (0, 1), (1, 2), (1, 2), (1, 1); the next stage's
+            // input x + cs k with cs = h/2, h/2, h (unused after the last stage).
+            let r = rhs_stage(t + select(select(half, h, s == 3u), 0.0, s == 0u), xs, mu, c,
+                acc, select(1.0, 0.0, s == 0u), select(2.0, 1.0, s == 0u || s == 3u), x,
+                select(half, h, s >= 2u), &acc, &xs);
             if s == 0u {
                 // MetricsAcc::sample (xs = x here).
                 let e = vec3<f32>(x[OFF_Q], x[OFF_Q + 1u], x[OFF_Q + 2u])
@@ -85,12 +89,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                     break;
                 }
             }
-            // rk4::STAGE_SUM_WEIGHTS: (0, 1), (1, 2), (1, 2), (1, 1); the next stage's
-            // input x + c k with c = h/2, h/2, h (unused after the last stage).
-            let st = rk4_stage(acc, select(1.0, 0.0, s == 0u),
-                select(2.0, 1.0, s == 0u || s == 3u), x, select(half, h, s >= 2u), r.dx);
-            acc = st.acc;
-            xs = st.xs;
         }
         n += 1u;
         if last {

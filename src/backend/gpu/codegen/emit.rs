@@ -121,6 +121,9 @@ struct Ctx<'t> {
     /// Max user id of each node (u32::MAX when a root output uses it).
     last_use: Vec<u32>,
     scopes: Vec<ScopeInfo>,
+    /// Root nodes with ids from here on are emitted as early as their operands allow
+    /// ([`Module::root_sunk`]).
+    sink_from: u32,
 }
 
 fn operands(op: &Op) -> Vec<u32> {
@@ -203,6 +206,7 @@ impl<'t> Ctx<'t> {
             owner,
             last_use,
             scopes,
+            sink_from: u32::MAX,
         }
     }
 
@@ -292,7 +296,77 @@ impl<'t> Ctx<'t> {
             }
             v += 1;
         }
+        if self.is_root(s) && self.sink_from != u32::MAX {
+            self.schedule_sinks(s, &mut items);
+        }
         items
+    }
+
+    /// Moves the root's nodes with ids from [`Ctx::sink_from`] up to just after the item
+    /// that defines their latest operand (a node with free operands only goes with its
+    /// first user), so that a value they consume dies there instead of staying live to the
+    /// end of the function. The order stays topological: an operand's anchor is never
+    /// later than its user's, and ties keep the trace order.
+    fn schedule_sinks(&self, s: usize, items: &mut Vec<Item>) {
+        let from = self.sink_from;
+        let mut def: HashMap<u32, usize> = HashMap::new();
+        for (i, it) in items.iter().enumerate() {
+            match *it {
+                Item::Node(v) => {
+                    def.insert(v, i);
+                }
+                Item::Call(c) => {
+                    for &o in &self.scopes[c].outputs {
+                        def.insert(o, i);
+                    }
+                }
+            }
+        }
+        let sinks: Vec<u32> = items
+            .iter()
+            .filter_map(|it| match *it {
+                Item::Node(v) if v >= from => Some(v),
+                _ => None,
+            })
+            .collect();
+        let mut anchor: HashMap<u32, Option<usize>> = HashMap::new();
+        let mut users: HashMap<u32, Vec<u32>> = HashMap::new();
+        for &v in &sinks {
+            let mut a: Option<usize> = None;
+            for o in operands(&self.t.nodes[v as usize].0) {
+                if self.is_free(s, o) {
+                    continue;
+                }
+                let p = if o >= from {
+                    users.entry(o).or_default().push(v);
+                    anchor[&o]
+                } else {
+                    Some(def[&o])
+                };
+                a = a.max(p);
+            }
+            anchor.insert(v, a);
+        }
+        // Free-operand-only nodes: with their earliest user (the end if none).
+        for &v in sinks.iter().rev() {
+            if anchor[&v].is_none() {
+                let a = users
+                    .get(&v)
+                    .map(|u| u.iter().filter_map(|w| anchor[w]).min())
+                    .unwrap_or(None);
+                anchor.insert(v, Some(a.unwrap_or(items.len())));
+            }
+        }
+        let mut keyed: Vec<((usize, usize, usize), Item)> = items
+            .iter()
+            .enumerate()
+            .map(|(i, &it)| match it {
+                Item::Node(v) if v >= from => ((anchor[&v].expect("anchored"), 1, i), it),
+                _ => ((i, 0, i), it),
+            })
+            .collect();
+        keyed.sort_by_key(|k| k.0);
+        *items = keyed.into_iter().map(|k| k.1).collect();
     }
 
     fn src(&self, s: usize, v: u32) -> Src {
@@ -338,6 +412,9 @@ struct Writer<'c, 't> {
     n_call: usize,
     /// Root inputs bound to named lets.
     named: HashMap<u32, String>,
+    /// Root outputs written through pointer parameters: `(*field)[j] = value;` right after
+    /// the value is defined.
+    stores: HashMap<u32, Vec<(String, usize)>>,
 }
 
 impl Writer<'_, '_> {
@@ -426,9 +503,23 @@ impl Writer<'_, '_> {
         e
     }
 
+    /// Writes the pointer stores of value `v` (once).
+    fn store(&mut self, v: u32) {
+        if let Some(list) = self.stores.remove(&v) {
+            let e = self.refer(v);
+            for (field, j) in list {
+                let _ = writeln!(self.out, "    (*{field})[{j}u] = {};", Self::strip(&e));
+            }
+        }
+    }
+
     fn write_body(&mut self, module: &Module, root_outputs: &[u32]) {
         let ctx = self.ctx;
         for item in ctx.body(self.s) {
+            let defined: Vec<u32> = match item {
+                Item::Node(v) => vec![v],
+                Item::Call(c) => ctx.scopes[c].outputs.clone(),
+            };
             match item {
                 Item::Node(v) => {
                     let e = self.expr(v);
@@ -464,6 +555,15 @@ impl Writer<'_, '_> {
                     self.calls.insert(c, (var, single));
                 }
             }
+            for v in defined {
+                self.store(v);
+            }
+        }
+        // Values not defined by an item of the body (inputs, literals).
+        let mut rest: Vec<u32> = self.stores.keys().copied().collect();
+        rest.sort_unstable();
+        for v in rest {
+            self.store(v);
         }
     }
 }
@@ -509,6 +609,7 @@ impl Module {
             n_let: 0,
             n_call: 0,
             named: HashMap::new(),
+            stores: HashMap::new(),
         };
         w.write_body(self, &[]);
         let sc = &ctx.scopes[s];
@@ -568,12 +669,24 @@ impl Module {
 
     /// Emits the root function of `t` (and the functions of its scopes).
     pub fn root(&mut self, t: &Trace, f: RootFn) {
+        self.root_sunk(t, f, u32::MAX, &[]);
+    }
+
+    /// [`Module::root`], with the root's nodes of id `sink_from` and above (work appended
+    /// to a traced function, such as the RK4 stage update after the right-hand side)
+    /// emitted as soon as their operands exist rather than in trace order. The output
+    /// groups named in `stores` are not returned but written through the pointer
+    /// parameters of those names (`acc: ptr<function, State>` in `f.params`), each
+    /// element right after its value is computed: the caller's variable is then updated
+    /// there, and its old value and the operands die there.
+    pub fn root_sunk(&mut self, t: &Trace, f: RootFn, sink_from: u32, stores: &[&str]) {
         let roots: Vec<u32> = f
             .outputs
             .iter()
             .flat_map(|g| g.values.iter().map(|v| v.0))
             .collect();
         let mut ctx = Ctx::new(t, &roots);
+        ctx.sink_from = sink_from;
         let root = t.scopes.len();
         ctx.analyse(root);
         self.emit_scopes(&mut ctx, root, f.name);
@@ -586,7 +699,17 @@ impl Module {
             n_let: 0,
             n_call: 0,
             named: HashMap::new(),
+            stores: HashMap::new(),
         };
+        for g in f
+            .outputs
+            .iter()
+            .filter(|g| stores.contains(&g.field.as_str()))
+        {
+            for (j, v) in g.values.iter().enumerate() {
+                w.stores.entry(v.0).or_default().push((g.field.clone(), j));
+            }
+        }
         if f.named_inputs {
             for (id, (op, _)) in t.nodes.iter().enumerate() {
                 if let (Op::Input(i), true) = (op, ctx.live[id]) {
@@ -606,8 +729,13 @@ impl Module {
         }
         w.write_body(self, &roots);
         let mut text = String::new();
+        let returned: Vec<&OutGroup> = f
+            .outputs
+            .iter()
+            .filter(|g| !stores.contains(&g.field.as_str()))
+            .collect();
         let _ = writeln!(text, "struct {} {{", f.out_struct);
-        for g in &f.outputs {
+        for g in &returned {
             if g.scalar {
                 let _ = writeln!(text, "    {}: f32,", g.field);
             } else {
@@ -621,7 +749,7 @@ impl Module {
         let _ = writeln!(text, "fn {}({}) -> {} {{", f.name, f.params, f.out_struct);
         text.push_str(&w.out);
         let _ = writeln!(text, "    return {}(", f.out_struct);
-        for g in &f.outputs {
+        for g in &returned {
             if g.scalar {
                 let _ = writeln!(text, "        {},", Writer::strip(&w.refer(g.values[0].0)));
                 continue;

@@ -25,10 +25,6 @@ pub fn group(field: &str, values: &[Sym], name: Option<fn(usize) -> String>) -> 
     }
 }
 
-fn dx_name(j: usize) -> String {
-    format!("d/dt {}", state_name(j))
-}
-
 /// Symbolic coefficients read from `c[i]`.
 pub fn coeff_inputs(n_dist: usize, expr: impl Fn(usize) -> String) -> Vec<Sym> {
     coeff_names(n_dist)
@@ -55,8 +51,20 @@ pub fn mem_inputs(var: &str, flush: bool) -> [Sym; MEM_LEN] {
     std::array::from_fn(|j| Sym::input_with(format!("{var}[{j}u]"), mem_name(j), flush))
 }
 
-fn emit_rhs(m: &mut Module, n_dist: usize, flush: bool) {
-    let (t, (dx, out)) = sym::trace(|| {
+/// `rhs_stage`: [`ClosedLoop::rhs`] at the stage input `xs`, then the RK4 stage update of
+/// every component ([`rk4::stage_sum`] into `acc` and [`rk4::stage_input`], the next
+/// stage's input `x + cs k`; the same arithmetic at every stage, with the stage's weights
+/// as arguments), written through the pointers `acc_out` and `xs_out`. The update of a
+/// component is emitted right after the call that computes its derivative
+/// (`Module::root_sunk`), so that neither the derivative nor the old `acc` and `xs` stay
+/// live to the end of the right-hand side.
+fn emit_rhs_stage(m: &mut Module, n_dist: usize, flush: bool) {
+    let arr = |var: &str| -> Vec<Sym> {
+        (0..STATE_LEN)
+            .map(|j| Sym::input(format!("{var}[{j}u]"), format!("{var}{j}")))
+            .collect()
+    };
+    let (t, (sum, xs, out, from)) = sym::trace(|| {
         let c = coeff_inputs(n_dist, |i| format!("c[{i}u]"));
         let cl = ClosedLoop::<Sym>::from_coeffs(n_dist, &c);
         let tt = Sym::input("t", "t");
@@ -64,25 +72,44 @@ fn emit_rhs(m: &mut Module, n_dist: usize, flush: bool) {
         let mu = mem_inputs("mu", flush);
         let mut dx = [Sym::zero(); STATE_LEN];
         let out = cl.rhs(tt, &x, &mu, &mut dx);
-        (dx, out)
+        let from = sym::mark();
+        let (acc, x0) = (arr("acc"), arr("x"));
+        let (a, b, cs) = (
+            Sym::input("a", "a"),
+            Sym::input("b", "b"),
+            Sym::input("cs", "cs"),
+        );
+        let sum: Vec<Sym> = (0..STATE_LEN)
+            .map(|j| rk4::stage_sum(acc[j], a, b, dx[j]))
+            .collect();
+        let xs: Vec<Sym> = (0..STATE_LEN)
+            .map(|j| rk4::stage_input(x0[j], cs, dx[j]))
+            .collect();
+        (sum, xs, out, from)
     });
-    m.root(
+    m.root_sunk(
         &t,
         RootFn {
-            name: "rhs",
-            params: "t: f32, xs: State, mu: Mem, c: Coeffs",
+            name: "rhs_stage",
+            params: "t: f32, xs: State, mu: Mem, c: Coeffs, acc: State, a: f32, b: f32, x: State, \
+                     cs: f32, acc_out: ptr<function, State>, xs_out: ptr<function, State>",
             out_struct: "RhsResult",
             outputs: vec![
-                group("dx", &dx, Some(dx_name)),
+                group("acc_out", &sum, None),
+                group("xs_out", &xs, None),
                 group("u", &out.ctrl.u, None),
                 group("xi_r", &out.ctrl.xi_r, None),
                 group("xi_a", &out.ctrl.xi_a, None),
                 group("xi_e", &out.ctrl.xi_e, None),
                 group("ref_q", &out.reference.q, None),
             ],
-            doc: "ClosedLoop::rhs: dx = f(t, xs; mu), with u, the network outputs and q_d.",
+            doc: "ClosedLoop::rhs: k = f(t, xs; mu), with u, the network outputs and q_d; and \
+                  the RK4 stage\nupdate *acc_out <- rk4::stage_sum(acc, a, b, k), the next stage's \
+                  input *xs_out <- rk4::stage_input(x, cs, k).",
             named_inputs: true,
         },
+        from,
+        &["acc_out", "xs_out"],
     );
 }
 
@@ -130,42 +157,14 @@ pub fn emit_initial_state_into(m: &mut Module, n_dist: usize) {
     );
 }
 
-/// The RK4 stage update of the `N = 1` driver, component by component: `rk4_stage`
-/// ([`rk4::stage_sum`] and [`rk4::stage_input`], the same arithmetic at every stage, with
-/// the stage's weights as arguments) and `rk4_finish` ([`rk4::finish`]).
-pub fn emit_rk4_stages(m: &mut Module) {
+/// `rk4_finish` of the `N = 1` driver ([`rk4::finish`], component by component; the
+/// stage update is part of `rhs_stage`).
+pub fn emit_rk4_finish(m: &mut Module) {
     let arr = |var: &str| -> Vec<Sym> {
         (0..STATE_LEN)
             .map(|j| Sym::input(format!("{var}[{j}u]"), format!("{var}{j}")))
             .collect()
     };
-    let (t, (sum, xs)) = sym::trace(|| {
-        let (acc, x, k) = (arr("acc"), arr("x"), arr("k"));
-        let (a, b, c) = (
-            Sym::input("a", "a"),
-            Sym::input("b", "b"),
-            Sym::input("c", "c"),
-        );
-        let sum: Vec<Sym> = (0..STATE_LEN)
-            .map(|j| rk4::stage_sum(acc[j], a, b, k[j]))
-            .collect();
-        let xs: Vec<Sym> = (0..STATE_LEN)
-            .map(|j| rk4::stage_input(x[j], c, k[j]))
-            .collect();
-        (sum, xs)
-    });
-    m.root(
-        &t,
-        RootFn {
-            name: "rk4_stage",
-            params: "acc: State, a: f32, b: f32, x: State, c: f32, k: State",
-            out_struct: "rk4_stage_result",
-            outputs: vec![group("acc", &sum, None), group("xs", &xs, None)],
-            doc: "One RK4 stage per component: acc <- rk4::stage_sum(acc, a, b, k) and the next \
-                  stage's input rk4::stage_input(x, c, k).",
-            named_inputs: false,
-        },
-    );
     let (t, v) = sym::trace(|| {
         let (x, sum) = (arr("x"), arr("sum"));
         let sixth = Sym::input("sixth", "sixth");
@@ -322,10 +321,10 @@ pub fn generate(v: Variant) -> String {
          alias Coeffs = array<f32, {nc}>;\n\n"
     );
     let mut m = Module::default();
-    emit_rhs(&mut m, v.n_dist, v.flush);
+    emit_rhs_stage(&mut m, v.n_dist, v.flush);
     emit_update_memory(&mut m, v.flush);
     emit_initial_state_into(&mut m, v.n_dist);
-    emit_rk4_stages(&mut m);
+    emit_rk4_finish(&mut m);
     s.push_str(&m.finish());
     s.push_str(&divergence_fn());
     s.push_str(&trace_fn(v.traced));

@@ -153,6 +153,12 @@ fn with<R>(f: impl FnOnce(&mut Builder) -> R) -> R {
     })
 }
 
+/// The id the next new node of the current trace gets: nodes created after this call
+/// (and not found by common-subexpression elimination) have ids from here on.
+pub fn mark() -> u32 {
+    with(|b| b.trace.nodes.len() as u32)
+}
+
 /// Runs `f` with a fresh builder on this thread and returns the trace with `f`'s result.
 /// Traces do not nest.
 pub fn trace<R>(f: impl FnOnce() -> R) -> (Trace, R) {
