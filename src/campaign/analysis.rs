@@ -190,9 +190,12 @@ fn pass_column(
     Ok(Some((0..n).map(|k| pass[k] && !diverged(k)).collect()))
 }
 
+/// The first `rows` values of a column, in memory of their own size (a truncated vector
+/// would keep the whole column's allocation: 8 MB per column at 10⁶ plants).
 fn prefix(v: Vec<f64>, rows: usize) -> Vec<f64> {
     let mut v = v;
     v.truncate(rows);
+    v.shrink_to_fit();
     v
 }
 
