@@ -541,10 +541,19 @@ fn sobol_figures(dir: &Path, file: &SobolFile) -> Result<Vec<Figure>, CampaignEr
             x_range: -0.1..1.05,
             legend: legend.clone(),
         };
-        uqplot::write_bar_panels(&path, &fig, &panels).map_err(file_err(&path))?;
-        figs.push(read_figure(&path, &title, "")?);
+        figs.push(bar_figure(&path, &fig, &panels)?);
     }
     Ok(figs)
+}
+
+/// A bar chart of panels written to `path` and read back as a report figure.
+fn bar_figure(
+    path: &Path,
+    fig: &BarFigure<'_>,
+    panels: &[BarPanel],
+) -> Result<Figure, CampaignError> {
+    uqplot::write_bar_panels(path, fig, panels).map_err(file_err(path))?;
+    read_figure(path, fig.title, "")
 }
 
 /// Tornado charts of the PRCC: one figure per metric, a panel per joint.
@@ -610,8 +619,7 @@ fn tornado_figures(
             x_range: -1.05..1.05,
             legend: legend.clone(),
         };
-        uqplot::write_bar_panels(&path, &fig, &panels).map_err(file_err(&path))?;
-        figs.push(read_figure(&path, &title, "")?);
+        figs.push(bar_figure(&path, &fig, &panels)?);
     }
     Ok(figs)
 }

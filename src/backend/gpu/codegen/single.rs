@@ -59,11 +59,7 @@ pub fn mem_inputs(var: &str, flush: bool) -> [Sym; MEM_LEN] {
 /// (`Module::root_sunk`), so that neither the derivative nor the old `acc` and `xs` stay
 /// live to the end of the right-hand side.
 fn emit_rhs_stage(m: &mut Module, n_dist: usize, flush: bool) {
-    let arr = |var: &str| -> Vec<Sym> {
-        (0..STATE_LEN)
-            .map(|j| Sym::input(format!("{var}[{j}u]"), format!("{var}{j}")))
-            .collect()
-    };
+    let arr = |var: &str| input_array(var, STATE_LEN);
     let (t, (sum, xs, out, from)) = sym::trace(|| {
         let c = coeff_inputs(n_dist, |i| format!("c[{i}u]"));
         let cl = ClosedLoop::<Sym>::from_coeffs(n_dist, &c);
@@ -157,30 +153,52 @@ pub fn emit_initial_state_into(m: &mut Module, n_dist: usize) {
     );
 }
 
-/// `rk4_finish` of the `N = 1` driver ([`rk4::finish`], component by component; the
-/// stage update is part of `rhs_stage`).
-pub fn emit_rk4_finish(m: &mut Module) {
-    let arr = |var: &str| -> Vec<Sym> {
-        (0..STATE_LEN)
-            .map(|j| Sym::input(format!("{var}[{j}u]"), format!("{var}{j}")))
-            .collect()
-    };
-    let (t, v) = sym::trace(|| {
-        let (x, sum) = (arr("x"), arr("sum"));
-        let sixth = Sym::input("sixth", "sixth");
-        (0..STATE_LEN)
-            .map(|j| rk4::finish(x[j], sixth, sum[j]))
-            .collect::<Vec<_>>()
-    });
+/// Traces `f` (one value per component) and emits it as the WGSL function `name`, whose
+/// result struct `out_struct` has the one array field `v`.
+fn per_component_root(
+    m: &mut Module,
+    name: &str,
+    params: &str,
+    out_struct: &str,
+    doc: &str,
+    f: impl FnOnce() -> Vec<Sym>,
+) {
+    let (t, v) = sym::trace(f);
     m.root(
         &t,
         RootFn {
-            name: "rk4_finish",
-            params: "x: State, sixth: f32, sum: State",
-            out_struct: "rk4_finish_result",
+            name,
+            params,
+            out_struct,
             outputs: vec![group("v", &v, None)],
-            doc: "rk4::finish per component: x + h/6 sum.",
+            doc,
             named_inputs: false,
+        },
+    );
+}
+
+/// `len` inputs `var[j]` named `var{j}`.
+fn input_array(var: &str, len: usize) -> Vec<Sym> {
+    (0..len)
+        .map(|j| Sym::input(format!("{var}[{j}u]"), format!("{var}{j}")))
+        .collect()
+}
+
+/// `rk4_finish` of the `N = 1` driver ([`rk4::finish`], component by component; the
+/// stage update is part of `rhs_stage`).
+pub fn emit_rk4_finish(m: &mut Module) {
+    per_component_root(
+        m,
+        "rk4_finish",
+        "x: State, sixth: f32, sum: State",
+        "rk4_finish_result",
+        "rk4::finish per component: x + h/6 sum.",
+        || {
+            let (x, sum) = (input_array("x", STATE_LEN), input_array("sum", STATE_LEN));
+            let sixth = Sym::input("sixth", "sixth");
+            (0..STATE_LEN)
+                .map(|j| rk4::finish(x[j], sixth, sum[j]))
+                .collect()
         },
     );
 }
@@ -194,69 +212,43 @@ pub fn emit_rk4_len(m: &mut Module, len: usize, tag: &str) {
             format!("rk4_{n}_{tag}")
         }
     };
-    let arr = |var: &str| -> Vec<Sym> {
-        (0..len)
-            .map(|j| Sym::input(format!("{var}[{j}u]"), format!("{var}{j}")))
-            .collect()
-    };
+    let arr = |var: &str| input_array(var, len);
     let ty = format!("array<f32, {len}>");
-    let (t, v) = sym::trace(|| {
-        let (x, k) = (arr("x"), arr("k"));
-        let c = Sym::input("c", "c");
-        (0..len)
-            .map(|j| rk4::stage_input(x[j], c, k[j]))
-            .collect::<Vec<_>>()
-    });
-    let (f, st) = (name("stage_input"), name("stage_result"));
-    let p = format!("x: {ty}, c: f32, k: {ty}");
-    m.root(
-        &t,
-        RootFn {
-            name: &f,
-            params: &p,
-            out_struct: &st,
-            outputs: vec![group("v", &v, None)],
-            doc: "rk4::stage_input per component: x + c k.",
-            named_inputs: false,
+    per_component_root(
+        m,
+        &name("stage_input"),
+        &format!("x: {ty}, c: f32, k: {ty}"),
+        &name("stage_result"),
+        "rk4::stage_input per component: x + c k.",
+        || {
+            let (x, k) = (arr("x"), arr("k"));
+            let c = Sym::input("c", "c");
+            (0..len).map(|j| rk4::stage_input(x[j], c, k[j])).collect()
         },
     );
-    let (t, v) = sym::trace(|| {
-        let (acc, k) = (arr("acc"), arr("k"));
-        (0..len)
-            .map(|j| rk4::accumulate(acc[j], k[j]))
-            .collect::<Vec<_>>()
-    });
-    let (f, st) = (name("accumulate"), name("accumulate_result"));
-    let p = format!("acc: {ty}, k: {ty}");
-    m.root(
-        &t,
-        RootFn {
-            name: &f,
-            params: &p,
-            out_struct: &st,
-            outputs: vec![group("v", &v, None)],
-            doc: "rk4::accumulate per component: acc + 2 k.",
-            named_inputs: false,
+    per_component_root(
+        m,
+        &name("accumulate"),
+        &format!("acc: {ty}, k: {ty}"),
+        &name("accumulate_result"),
+        "rk4::accumulate per component: acc + 2 k.",
+        || {
+            let (acc, k) = (arr("acc"), arr("k"));
+            (0..len).map(|j| rk4::accumulate(acc[j], k[j])).collect()
         },
     );
-    let (t, v) = sym::trace(|| {
-        let (x, acc, k) = (arr("x"), arr("acc"), arr("k"));
-        let sixth = Sym::input("sixth", "sixth");
-        (0..len)
-            .map(|j| rk4::combine(x[j], sixth, acc[j], k[j]))
-            .collect::<Vec<_>>()
-    });
-    let (f, st) = (name("combine"), name("combine_result"));
-    let p = format!("x: {ty}, sixth: f32, acc: {ty}, k: {ty}");
-    m.root(
-        &t,
-        RootFn {
-            name: &f,
-            params: &p,
-            out_struct: &st,
-            outputs: vec![group("v", &v, None)],
-            doc: "rk4::combine per component: x + h/6 (acc + k4).",
-            named_inputs: false,
+    per_component_root(
+        m,
+        &name("combine"),
+        &format!("x: {ty}, sixth: f32, acc: {ty}, k: {ty}"),
+        &name("combine_result"),
+        "rk4::combine per component: x + h/6 (acc + k4).",
+        || {
+            let (x, acc, k) = (arr("x"), arr("acc"), arr("k"));
+            let sixth = Sym::input("sixth", "sixth");
+            (0..len)
+                .map(|j| rk4::combine(x[j], sixth, acc[j], k[j]))
+                .collect()
         },
     );
 }
