@@ -1,5 +1,5 @@
 // single.wgsl: the loop driver of the N = 1 mapping (one invocation per plant). The
-// equations (rhs, update_memory, initial_state, the RK4 combinations, is_diverged) are
+// equations (rhs_stage, update_memory, initial_state, the RK4 combinations, is_diverged) are
 // generated from the Rust closed loop (src/backend/gpu/codegen/single.rs); this file
 // sequences them. Mirrors src/sim/run.rs and src/sim/rk4.rs.
 //
@@ -11,12 +11,16 @@
 //
 // A dispatch advances each running plant by at most disp.steps_per_dispatch samples.
 // Sample n (t_n = f32(n) * dt) is RK4's first stage: its right-hand side gives u for the
-// metrics and k1. Unless n = n_steps, stages 2..4 follow (one copy of rhs inside a
-// four-iteration stage loop, every stage updated by the same arithmetic with the stage's
-// weights chosen by the stage index: rk4::stage_sum), then the memory update and the
-// divergence test. Every sample is thus evaluated exactly once,
-// however the steps are cut into dispatches.
-
+// metrics and k1. Unless n = n_steps, stages 2..4 follow, then the memory update and the
+// divergence test. Every sample is thus evaluated exactly once, however the steps are cut
+// into dispatches.
+//
+// The four stages are four calls of rhs_stage, each with its stage's weights
+// (rk4::STAGE_SUM_WEIGHTS as the header's RK4_A*, RK4_B* constants, so the compiler folds
+// the multiplications by 0, 1 and 2), inside one loop over the samples. A CPU Vulkan driver executes a loop under an
+// execution mask and blends every value the loop carries from one iteration to the next;
+// with the stages unrolled, acc and xs live within one iteration and only x, mu and the
+// accumulators are carried (a stage loop carried acc and xs, 720 blends per stage).
 @compute @workgroup_size(WG_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let np = disp.n_plants;
@@ -52,51 +56,38 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let n_end = min(n + disp.steps_per_dispatch, n_steps + 1u);
     let half = 0.5 * h;
     let sixth = h / 6.0;
-    // xs: the current stage's input; acc: the weighted sum of the stages so far. Only
-    // these two change inside the stage loop, and both the same way at every stage (the
-    // stage's weights are arguments, not branches): a CPU Vulkan driver executes every
-    // branch of a loop under a mask and blends every value a loop writes, so a stage loop
-    // that writes few values is what makes this kernel fast there.
-    var xs = x;
+    // xs: the next stage's input; acc: the weighted sum of the stages so far (both set by
+    // the first stage: its weight of the old acc is 0).
+    var xs: State;
     var acc: State;
-    var last = false;
     while n < n_end {
         let t = f32(n) * h;
-        for (var s = 0u; s < 4u; s++) {
-            // rk4::STAGE_SUM_WEIGHTS: (0, 1), (1, 2), (1, 2), (1, 1); the next stage's
-            // input x + cs k with cs = h/2, h/2, h (unused after the last stage).
-            let r = rhs_stage(t + select(select(half, h, s == 3u), 0.0, s == 0u), xs, mu, c,
-                acc, select(1.0, 0.0, s == 0u), select(2.0, 1.0, s == 0u || s == 3u), x,
-                select(half, h, s >= 2u), &acc, &xs);
-            if s == 0u {
-                // MetricsAcc::sample (xs = x here).
-                let e = vec3<f32>(x[OFF_Q], x[OFF_Q + 1u], x[OFF_Q + 2u])
-                    - vec3<f32>(r.ref_q[0], r.ref_q[1], r.ref_q[2]);
-                let u = vec3<f32>(r.u[0], r.u[1], r.u[2]);
-                let cur = vec3<f32>(x[OFF_I], x[OFF_I + 1u], x[OFF_I + 2u]);
-                a = sample_metrics(a, n, n_settle, e, u, cur);
-                if n >= n_settle {
-                    count += 1u;
-                }
-                if TRACED {
-                    let row = trace_row_of(n, n_steps);
-                    if row < disp.trace_rows {
-                        write_trace_row(row, t, x, r);
-                    }
-                }
-                if n == n_steps {
-                    last = true;
-                    break;
-                }
+        let r = rhs_stage(t, x, mu, c, acc, RK4_A1, RK4_B1, x, half, &acc, &xs);
+        // MetricsAcc::sample.
+        let e = vec3<f32>(x[OFF_Q], x[OFF_Q + 1u], x[OFF_Q + 2u])
+            - vec3<f32>(r.ref_q[0], r.ref_q[1], r.ref_q[2]);
+        let u = vec3<f32>(r.u[0], r.u[1], r.u[2]);
+        let cur = vec3<f32>(x[OFF_I], x[OFF_I + 1u], x[OFF_I + 2u]);
+        a = sample_metrics(a, n, n_settle, e, u, cur);
+        if n >= n_settle {
+            count += 1u;
+        }
+        if TRACED {
+            let row = trace_row_of(n, n_steps);
+            if row < disp.trace_rows {
+                write_trace_row(row, t, x, r);
             }
         }
         n += 1u;
-        if last {
+        if n > n_steps {
             flag = FLAG_DONE;
             break;
         }
+        // Stages 2..4 (the last stage's input, x + h k4, is not used).
+        _ = rhs_stage(t + half, xs, mu, c, acc, RK4_A2, RK4_B2, x, half, &acc, &xs);
+        _ = rhs_stage(t + half, xs, mu, c, acc, RK4_A3, RK4_B3, x, h, &acc, &xs);
+        _ = rhs_stage(t + h, xs, mu, c, acc, RK4_A4, RK4_B4, x, h, &acc, &xs);
         x = rk4_finish(x, sixth, acc).v;
-        xs = x;
         mu = update_memory(x, mu).mu;
         steps = n;
         if is_diverged(x, mu) {

@@ -14,9 +14,22 @@ use std::time::Instant;
 
 /// Steps per plant when none are asked for.
 pub const DEFAULT_STEPS: usize = 5000;
-/// Steps per plant on a CPU Vulkan device (such as lavapipe), which runs the kernel some
-/// 10⁴ times slower than a GPU.
-pub const CPU_VULKAN_STEPS: usize = 24;
+/// Plant-steps a GPU row integrates on a CPU Vulkan device (such as lavapipe, which runs
+/// the kernel some 10⁴ times slower than a GPU) when no steps are asked for: enough that
+/// the fixed costs of a chunk (packing, upload, the dispatch's start, readback; about 5 ms
+/// for 10³ plants on lavapipe) weigh little, as over a campaign's horizon. See
+/// [`cpu_vulkan_steps`].
+pub const CPU_VULKAN_PLANT_STEPS: usize = 1 << 20;
+/// Bounds of [`cpu_vulkan_steps`].
+pub const CPU_VULKAN_STEPS: std::ops::RangeInclusive<usize> = 24..=1024;
+
+/// Default steps per plant of a GPU row of `plants` plants on a CPU Vulkan device:
+/// [`CPU_VULKAN_PLANT_STEPS`] / `plants` within [`CPU_VULKAN_STEPS`] (10³ plants: 1024
+/// steps, 10⁴: 104, 10⁵: 24).
+pub fn cpu_vulkan_steps(plants: usize) -> usize {
+    (CPU_VULKAN_PLANT_STEPS / plants.max(1))
+        .clamp(*CPU_VULKAN_STEPS.start(), *CPU_VULKAN_STEPS.end())
+}
 /// Plant counts measured on the GPU when none are asked for.
 pub const GPU_PLANTS: [usize; 3] = [1_000, 10_000, 100_000];
 
@@ -120,4 +133,24 @@ pub fn measure(
         wall_s: best,
         warmup_s,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cpu_vulkan_rows_integrate_about_the_plant_step_budget() {
+        for (plants, want) in [(1_000, 1024), (10_000, 104), (100_000, 24), (1, 1024)] {
+            assert_eq!(cpu_vulkan_steps(plants), want, "steps for {plants} plants");
+        }
+        // Inside the bounds, a row integrates the budget to within one step per plant.
+        for plants in [1_100, 10_000, 40_000] {
+            let ps = plants * cpu_vulkan_steps(plants);
+            assert!(
+                ps <= CPU_VULKAN_PLANT_STEPS && ps + plants > CPU_VULKAN_PLANT_STEPS,
+                "{plants} plants: {ps} plant-steps vs budget {CPU_VULKAN_PLANT_STEPS}"
+            );
+        }
+    }
 }

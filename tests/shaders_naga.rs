@@ -39,6 +39,8 @@ struct Report {
     storage_in_loop: Vec<String>,
     /// Accesses of `trace_buf` inside a loop.
     trace_in_loop: usize,
+    /// Step loops found (outermost loops that call a function or hold a nested loop).
+    step_loops: usize,
     /// Barriers in the outermost loops (outside a nested loop).
     barriers_outer: usize,
     /// Barriers inside nested loops.
@@ -93,12 +95,15 @@ fn dynamic_private(
     }
 }
 
-fn has_loop(block: &naga::Block) -> bool {
+/// True if `block` holds a loop or a function call (outside nested loops too).
+fn has_loop_or_call(block: &naga::Block) -> bool {
     block.iter().any(|st| match st {
-        Statement::Loop { .. } => true,
-        Statement::Block(b) => has_loop(b),
-        Statement::If { accept, reject, .. } => has_loop(accept) || has_loop(reject),
-        Statement::Switch { cases, .. } => cases.iter().any(|c| has_loop(&c.body)),
+        Statement::Loop { .. } | Statement::Call { .. } => true,
+        Statement::Block(b) => has_loop_or_call(b),
+        Statement::If { accept, reject, .. } => {
+            has_loop_or_call(accept) || has_loop_or_call(reject)
+        }
+        Statement::Switch { cases, .. } => cases.iter().any(|c| has_loop_or_call(&c.body)),
         _ => false,
     })
 }
@@ -155,13 +160,17 @@ fn walk(
             Statement::Loop {
                 body, continuing, ..
             } => {
-                // The step loop is the one that holds the RK4 stage loop; a loop outside it
-                // without a nested loop (per-dispatch loads, the canary) does not count.
-                let d = if depth == 0 && !has_loop(body) {
+                // The step loop is the outermost loop that calls the generated functions
+                // (the right-hand side) or holds the RK4 stage loop; an outermost loop with
+                // neither (per-dispatch loads, the canary) does not count.
+                let d = if depth == 0 && !has_loop_or_call(body) && !has_loop_or_call(continuing) {
                     0
                 } else {
                     depth + 1
                 };
+                if depth == 0 && d > 0 {
+                    r.step_loops += 1;
+                }
                 walk(m, f, body, d, r, called_in_loop);
                 walk(m, f, continuing, d, r, called_in_loop);
             }
@@ -269,6 +278,7 @@ fn kernels_keep_plants_in_registers_and_report_barriers() {
             r.trace_in_loop,
             r.barriers_inner
         );
+        assert_eq!(r.step_loops, 1, "{v:?}: step loops found");
         assert!(
             r.dynamic_private.is_empty(),
             "{v:?}: {:?}",
@@ -322,4 +332,31 @@ fn the_static_check_finds_what_it_looks_for() {
     );
     assert_eq!(r.trace_in_loop, 1, "{r:?}");
     assert_eq!((r.barriers_outer, r.barriers_inner), (1, 0), "{r:?}");
+    assert_eq!(r.step_loops, 1, "{r:?}");
+}
+
+#[test]
+fn the_static_check_finds_a_step_loop_without_a_nested_loop() {
+    // The N = 1 driver: the stages unrolled, the step loop calls the right-hand side.
+    let src = r#"
+        @group(0) @binding(0) var<storage, read_write> buf: array<f32>;
+        fn rhs(x: f32) -> f32 { return x * 2.0 + buf[3]; }
+        @compute @workgroup_size(1)
+        fn main() {
+            var x = buf[0];
+            for (var j = 0u; j < 4u; j++) {
+                x += 1.0;
+            }
+            var n = 0u;
+            while n < 9u {
+                x = rhs(x);
+                n += 1u;
+            }
+            buf[0] = x;
+        }
+    "#;
+    let (m, info) = validate_with_info("probe", src);
+    let r = analyse(&m, &info);
+    assert_eq!(r.step_loops, 1, "{r:?}");
+    assert_eq!(r.storage_in_loop, vec!["buf".to_string()], "{r:?}");
 }

@@ -162,7 +162,8 @@ pub struct BenchArgs {
     /// Scenario to integrate (default: the built-in paper scenario).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
-    /// Steps per plant (default 5000; 24 on a CPU Vulkan device such as lavapipe).
+    /// Steps per plant (default 5000; on a CPU Vulkan device such as lavapipe, about 10⁶
+    /// plant-steps per row: 1024 steps for 10³ plants, 104 for 10⁴, 24 for 10⁵).
     #[arg(long)]
     pub steps: Option<usize>,
     /// Plant counts to measure (comma separated; default: 8 per core on the CPU; 10³, 10⁴,

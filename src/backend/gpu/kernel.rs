@@ -65,6 +65,16 @@ pub fn wgsl_header(v: Variant) -> String {
         "const DIVERGENCE_BOUND: f32 = {};\n",
         codegen::emit::f32_lit(DIVERGENCE_BOUND as f32)
     ));
+    // rk4::STAGE_SUM_WEIGHTS (a, b) of stages 1..4, as RK4_A1.., RK4_B1..
+    for (i, (a, b)) in crate::sim::rk4::STAGE_SUM_WEIGHTS.iter().enumerate() {
+        for (name, w) in [("A", a), ("B", b)] {
+            s.push_str(&format!(
+                "const RK4_{name}{}: f32 = {};\n",
+                i + 1,
+                codegen::emit::f32_lit(*w as f32)
+            ));
+        }
+    }
     s.push_str("\n// The dispatch uniform (pack::DispatchUniform).\nstruct Dispatch {\n");
     for f in DISPATCH_FIELDS {
         s.push_str(&format!("    {f}: u32,\n"));

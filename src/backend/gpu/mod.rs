@@ -53,9 +53,10 @@ const CANARY_ITERS: u32 = 2;
 /// llvmpipe (Mesa's lavapipe) caps the loop iterations of one shader invocation at this,
 /// in all loops together (its gallivm loop limiter), and silently leaves the loops beyond.
 pub const LLVMPIPE_LOOP_CAP: usize = 65_535;
-/// Loop iterations llvmpipe charges per sample in both mappings: the sample loop, the 4
-/// RK4 stages and the stage loop's exit (gallivm's limiter also counts the iteration in
-/// which a loop exits; measured: 5 per sample gets cut by the canary).
+/// Loop iterations llvmpipe charges per sample, at most, in either mapping: in the lanes
+/// mapping the sample loop, the 4 RK4 stages and the stage loop's exit (gallivm's limiter
+/// also counts the iteration in which a loop exits; measured: 5 per sample gets cut by the
+/// canary); the `N = 1` mapping, whose stages are unrolled, charges one.
 pub const LOOP_ITERS_PER_SAMPLE: usize = 6;
 /// Loop iterations left for the loops outside the step loop (the per-dispatch coefficient
 /// load of the lanes mapping, the canary).

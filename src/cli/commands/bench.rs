@@ -108,10 +108,14 @@ fn gpu_rows(
             Err(_) if a.backend == BackendKind::Auto => return Ok(rows),
             Err(e) => return Err(e.into()),
         };
-        // A CPU Vulkan device: keep its default bench short.
-        let p = match a.steps {
-            None if gpu.context().is_cpu() => bench::with_steps(base, bench::CPU_VULKAN_STEPS),
-            _ => p.clone(),
+        // A CPU Vulkan device: about bench::CPU_VULKAN_PLANT_STEPS per row by default.
+        let cpu_default = a.steps.is_none() && gpu.context().is_cpu();
+        let p_for = |plants: usize| {
+            if cpu_default {
+                bench::with_steps(base, bench::cpu_vulkan_steps(plants))
+            } else {
+                p.clone()
+            }
         };
         let counts = if a.plants.is_empty() {
             bench::GPU_PLANTS.to_vec()
@@ -119,6 +123,7 @@ fn gpu_rows(
             a.plants.clone()
         };
         for n in counts {
+            let p = p_for(n);
             let mut r = bench::measure(&gpu, &p, n, 0, 1)?;
             let cap = gpu.chunk_capacity(gpu.config()).min(n.max(1));
             r.lanes = Some(gpu.config().lanes);
@@ -137,7 +142,11 @@ fn gpu_rows(
             };
             match a.campaign_plants.unwrap_or(default) {
                 0 => {}
-                n => campaigns.push(throughput::campaign_row(&gpu, n, p.simulation.n_steps())?),
+                n => campaigns.push(throughput::campaign_row(
+                    &gpu,
+                    n,
+                    p_for(n).simulation.n_steps(),
+                )?),
             }
         }
     }
