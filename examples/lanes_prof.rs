@@ -3,9 +3,15 @@
 //! [STEPS] [REPEATS] [FILTER]`, e.g. `2000 5 AVX-512`. CPU time (CLOCK_PROCESS_CPUTIME_ID)
 //! rather than wall time, so that it stays meaningful on a shared machine; also the target
 //! for `perf record`.
+//!
+//! `lanes_prof short [PLANTS] [STEPS]` measures the lane path's cost per plant for short
+//! plants instead (default 100 000 plants of 2 steps, the best lane configuration, one
+//! thread, results dropped as the CPU backend drops them): CPU µs per plant, and what is left
+//! of it after the steps themselves (priced at the long-run cost per plant-step).
 
 use edfj_mc::scenario::{load_str, PAPER_TOML};
-use edfj_mc::sim::lanes::{simulate_lanes, Isa, LaneConfig};
+use edfj_mc::sim::lanes::{run_worker, simulate_lanes, Isa, LaneConfig};
+use std::sync::atomic::AtomicUsize;
 #[repr(C)]
 struct Timespec {
     s: i64,
@@ -28,8 +34,44 @@ impl Instant {
         std::time::Duration::from_nanos(cpu_ns() - self.0)
     }
 }
+/// The `short` mode (see the module documentation).
+fn short(args: &[String]) {
+    let n: usize = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(100_000);
+    let steps: usize = args.get(3).map(|s| s.parse().unwrap()).unwrap_or(2);
+    let cfg = LaneConfig::auto();
+    let mut p = load_str(PAPER_TOML, "paper", &[]).unwrap().run;
+    p.simulation.t_settle = 0.0;
+    // The long-run price of a plant-step on this configuration.
+    p.simulation.t_end = 2000.0 * p.simulation.dt;
+    let long = vec![p.clone(); cfg.lanes];
+    let t = Instant::now();
+    simulate_lanes(&long, cfg);
+    let per_step = t.elapsed().as_secs_f64() / (2000 * cfg.lanes) as f64;
+    p.simulation.t_end = steps as f64 * p.simulation.dt;
+    let plants = vec![p; n];
+    let next = AtomicUsize::new(0);
+    let mut count = 0usize;
+    let t = Instant::now();
+    run_worker(cfg, &plants, &next, false, &mut |_, o| {
+        count += o.metrics.steps;
+    });
+    let per_plant = t.elapsed().as_secs_f64() / n as f64;
+    assert_eq!(count, n * steps, "every plant made its steps");
+    println!(
+        "{n} plants of {steps} steps, {} lanes {}: {:.2} µs CPU per plant, {:.2} µs per plant-step (long run): {:.2} µs per plant beyond its steps",
+        cfg.lanes,
+        cfg.isa.name(),
+        per_plant * 1e6,
+        per_step * 1e6,
+        (per_plant - steps as f64 * per_step) * 1e6
+    );
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
+    if args.get(1).map(String::as_str) == Some("short") {
+        return short(&args);
+    }
     let steps: usize = args.get(1).map(|s| s.parse().unwrap()).unwrap_or(2000);
     let reps: usize = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(5);
     let only: Option<String> = args.get(3).cloned();

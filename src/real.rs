@@ -8,7 +8,10 @@
 //!   generated (the GPU backend).
 //!
 //! For `f64`, exp, sin and cos are the project's own [`kernels`] (within 1 ulp), written once
-//! for one plant and for vectors of plants, so that both compute the same bits.
+//! for one plant and for vectors of plants. The lane types' exp uses fused multiply-adds
+//! ([`kernels::exp_fma`]) and the scalar `f64`'s does not, so the two agree within 1 ulp per
+//! call and within 1e-9 relative on a run's metrics; [`scalar::LaneF64`] is one plant computed with
+//! the lanes' arithmetic, bit for bit.
 //!
 //! Everything the equations need is here: arithmetic, `exp`, `sin`, `cos`, `sqrt`, `abs`,
 //! comparisons that yield a [`Real::Mask`], and [`Real::select`] in place of branches on
@@ -18,7 +21,7 @@
 
 pub mod kernels;
 pub mod lanes;
-mod scalar;
+pub mod scalar;
 
 use std::fmt::Debug;
 use std::ops::{

@@ -1,12 +1,14 @@
 //! The CPU backend: the closed loop of [`crate::sim`] with rayon spreading plants over
 //! threads, either one plant at a time in f64 or f32 (the scalar reference path) or, in f64,
-//! several plants per SIMD vector ([`crate::sim::lanes`], the default). Both give
-//! bit-identical results, and a plant's result depends neither on the number of threads nor
-//! on the lane, pack or chunk it falls in.
+//! several plants per SIMD vector ([`crate::sim::lanes`], the default). The two agree within
+//! 1e-9 relative (the lanes' exp uses fused multiply-adds, and the lane path flushes
+//! subnormals to zero); traced runs of the lane path use the lanes' arithmetic
+//! ([`simulate_lane_arithmetic`]) and reproduce its results exactly; and a plant's
+//! result depends neither on the number of threads nor on the lane, pack or chunk it falls in.
 
 use super::{Backend, BackendError, Precision};
 use crate::model::params::RunParams;
-use crate::sim::lanes::{run_worker, LaneConfig};
+use crate::sim::lanes::{run_worker, simulate_lane_arithmetic, Isa, LaneConfig};
 use crate::sim::metrics::RunMetrics;
 use crate::sim::run::{simulate, RunOutput};
 use rayon::prelude::*;
@@ -36,7 +38,9 @@ impl CpuBackend {
     ) -> Result<Self, BackendError> {
         let lanes = match (precision, lanes) {
             (_, Some(1)) | (Precision::F32, None) => None,
-            (Precision::F64, None) => Some(LaneConfig::auto()),
+            // Without AVX2 the lanes are portable code whose fused multiply-adds are
+            // library calls, slower than the scalar path: take the scalar path then.
+            (Precision::F64, None) => Some(LaneConfig::auto()).filter(|c| c.isa != Isa::Portable),
             (Precision::F64, Some(n)) => Some(
                 LaneConfig::new(n)
                     .map_err(|e| BackendError::Unsupported(format!("--cpu-lanes {e}")))?,
@@ -75,6 +79,16 @@ impl CpuBackend {
         }
     }
 
+    /// One traced plant, computed as the backend's campaigns compute it: with the lane
+    /// path's arithmetic on the lane path ([`simulate_lane_arithmetic`], bit-identical to a
+    /// lane), so that `replay` reproduces a lane-path campaign's metrics exactly.
+    fn one_traced(&self, p: &RunParams, trace: Option<usize>) -> RunOutput {
+        match (self.precision, self.lanes) {
+            (Precision::F64, Some(_)) => simulate_lane_arithmetic(p, trace),
+            _ => self.one(p, trace),
+        }
+    }
+
     /// The lane path: one worker per thread, each taking plants from a shared counter.
     fn run_lanes(&self, cfg: LaneConfig, plants: &[RunParams]) -> Vec<RunMetrics> {
         let next = AtomicUsize::new(0);
@@ -85,7 +99,9 @@ impl CpuBackend {
                 .with_max_len(1)
                 .map(|_| {
                     let mut done = Vec::new();
-                    run_worker(cfg, plants, &next, &mut |k, o| done.push((k, o.metrics)));
+                    run_worker(cfg, plants, &next, false, &mut |k, o| {
+                        done.push((k, o.metrics))
+                    });
                     done
                 })
                 .collect()
@@ -143,8 +159,9 @@ impl Backend for CpuBackend {
         plant: &RunParams,
         trace_every: usize,
     ) -> Result<RunOutput, BackendError> {
-        // Traced runs (simulate, replay) always take the scalar reference path.
-        Ok(self.one(plant, Some(trace_every.max(1))))
+        // Traced runs (simulate, replay) integrate one plant alone, with the arithmetic of
+        // the backend's path (the lanes' on the lane path).
+        Ok(self.one_traced(plant, Some(trace_every.max(1))))
     }
 }
 

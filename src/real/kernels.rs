@@ -1,10 +1,12 @@
-//! exp, sin and cos in f64, written once over [`KernelReal`] so that one plant (`f64`) and a
-//! vector of plants in SIMD lanes compute exactly the same bits.
+//! exp, sin and cos in f64, written once over [`KernelReal`] so that one plant and a vector
+//! of plants in SIMD lanes compute exactly the same bits.
 //!
-//! Only IEEE +, −, ×, comparisons, selects and exact integer-valued helpers are used (Rust
-//! never contracts a·b + c into a fused multiply-add), so every lane of a vector equals the
-//! scalar result on its own argument: this is what lets `replay` reproduce a campaign's
-//! metrics exactly whichever path computed them.
+//! Only IEEE +, −, ×, fused multiply-adds where written ([`KernelReal::mul_add`]; Rust never
+//! contracts a·b + c on its own), comparisons, selects and exact integer-valued helpers are
+//! used, so every lane of a vector equals the scalar result on its own argument: this is
+//! what lets `replay` reproduce a campaign's metrics exactly. The scalar `f64` path uses
+//! [`exp`]; the lane types (and [`super::scalar::LaneF64`]) use [`exp_fma`], the same reduction and
+//! polynomial with fused multiply-adds (about half the operations).
 //!
 //! - `exp`: x = k ln2 + r with Cody–Waite reduction (ln2 in two parts, the first with 32
 //!   significant bits so that k·ln2_hi is exact), e^r = 1 + r + r²P(r) with P a degree-10
@@ -35,6 +37,9 @@ pub trait KernelReal: Real {
     fn int_bit(n: Self, b: u32) -> Self::Mask;
     /// `self` with `f` applied to the lanes where `m` holds (one plant: `f(self)` if `m`).
     fn map_where(self, m: Self::Mask, f: fn(f64) -> f64) -> Self;
+    /// self·a + b with one rounding (a fused multiply-add; exact in every implementation,
+    /// so every type computes the same bits): only [`exp_fma`] uses it.
+    fn mul_add(self, a: Self, b: Self) -> Self;
 }
 
 /// 1.5·2^52: adding and subtracting it rounds to an integer.
@@ -112,6 +117,45 @@ pub fn exp<T: KernelReal>(x: T) -> T {
     let k1 = round_int(k * T::c(0.5));
     let k2 = k - k1;
     y * T::pow2i(k1) * T::pow2i(k2)
+}
+
+/// e^x for the lane types: [`exp`]'s reduction and polynomial, evaluated with fused
+/// multiply-adds ([`KernelReal::mul_add`]), and 2^k applied as one factor unless some lane
+/// needs [`exp`]'s two (results near or beyond the range of normal numbers). About half the
+/// operations of [`exp`], also within 1 ulp of the correctly rounded result (`tests`), but
+/// not bit-identical to it: the scalar `f64` path keeps [`exp`].
+#[inline(always)]
+pub fn exp_fma<T: KernelReal>(x: T) -> T {
+    let x = T::select(x.gt(T::c(EXP_HI)), T::c(EXP_HI), x);
+    let x = T::select(x.lt(T::c(EXP_LO)), T::c(EXP_LO), x);
+    // k = round(x/ln2): the fused x·(1/ln2) + 1.5·2^52 rounds once, to an integer.
+    let k = x.mul_add(T::c(INV_LN2), T::c(TO_INT)) - T::c(TO_INT);
+    let r = (-k).mul_add(T::c(LN2_HI), x); // exact, as in `exp`
+    let r = (-k).mul_add(T::c(LN2_LO), r);
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let r8 = r4 * r4;
+    let c = |i: usize| T::c(EXP_P[i]);
+    let a0 = c(1).mul_add(r, c(0));
+    let a1 = c(3).mul_add(r, c(2));
+    let a2 = c(5).mul_add(r, c(4));
+    let a3 = c(7).mul_add(r, c(6));
+    let a4 = c(9).mul_add(r, c(8));
+    let b0 = a1.mul_add(r2, a0);
+    let b1 = a3.mul_add(r2, a2);
+    let b2 = c(10).mul_add(r2, a4);
+    let p = b2.mul_add(r8, b1.mul_add(r4, b0));
+    let y = T::one() + r2.mul_add(p, r);
+    // One factor 2^k is exact and normal for k in [−1022, 1023]; y·2^k then rounds once,
+    // as y·2^k1·2^k2 does.
+    let wide = k.lt(T::c(-1022.0)) | k.gt(T::c(1023.0));
+    if T::any(wide) {
+        let k1 = round_int(k * T::c(0.5));
+        let k2 = k - k1;
+        y * T::pow2i(k1) * T::pow2i(k2)
+    } else {
+        y * T::pow2i(k)
+    }
 }
 
 const INV_PIO2: f64 = f64::from_bits(0x3fe4_5f30_6dc9_c883);
@@ -303,6 +347,37 @@ mod tests {
             assert!(ulps(exp::<f64>(x), f64::exp(x)) <= 1, "exp({x})");
         }
         assert_eq!(exp::<f64>(709.78), f64::exp(709.78));
+    }
+
+    #[test]
+    fn exp_fma_within_one_ulp() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+        for (lo, hi) in [(-745.0, 709.7), (-1.0, 1.0), (-40.0, 0.0), (-1e-8, 1e-8)] {
+            let (w, at, same) = worst(exp_fma::<f64>, f64::exp, 200_000, &mut || {
+                rng.gen_range(lo..hi)
+            });
+            eprintln!("exp_fma on [{lo}, {hi}]: worst {w} ulp at {at:e}, {same:.4} identical");
+            assert!(w <= 1, "exp_fma({at:e}): {w} ulp from the standard library");
+        }
+        for (x, want) in [
+            (0.0, 1.0),
+            (-0.0, 1.0),
+            (f64::INFINITY, f64::INFINITY),
+            (f64::NEG_INFINITY, 0.0),
+            (709.8, f64::INFINITY),
+            (-746.0, 0.0),
+            (-1e300, 0.0),
+        ] {
+            assert_eq!(exp_fma::<f64>(x), want, "exp_fma({x})");
+        }
+        assert!(exp_fma::<f64>(f64::NAN).is_nan());
+        for x in [-708.5, -710.0, -720.3, -744.0, -745.1, 709.78] {
+            let (a, b) = (exp_fma::<f64>(x), f64::exp(x));
+            assert!(
+                ulps(a, b) <= 1,
+                "exp_fma({x}) = {a:e}, standard library {b:e}"
+            );
+        }
     }
 
     #[test]

@@ -15,9 +15,11 @@
 //! compile-time `cfg(target_feature)`, which a run-time dispatched function does not change,
 //! so in a portable build they use SSE2 even inside an AVX-512 function.
 //!
-//! Every operation is the IEEE element-wise one (+, −, ×, ÷, √, |x|, −x, ordered
-//! comparisons, blends) and exp/sin/cos are the shared [`super::kernels`], so lane j of a
-//! result is bit-identical to the `f64` computation on lane j of the arguments.
+//! Every operation is the IEEE element-wise one (+, −, ×, ÷, √, |x|, −x, fused
+//! multiply-add, ordered comparisons, blends), sin/cos are the shared [`super::kernels`] and
+//! exp is [`super::kernels::exp_fma`], so lane j of a result is bit-identical to the
+//! [`super::scalar::LaneF64`] computation on lane j of the arguments, whatever the width and the
+//! instruction set (and within 1 ulp of `f64`'s exp).
 //!
 //! Safety: the intrinsics of [`avx512`] and [`avx2`] need their instruction sets at run time;
 //! both modules are private to the crate for that reason.
@@ -89,7 +91,8 @@ pub(crate) mod avx512 {
 pub enum Isa {
     /// The baseline instruction set of the build (SSE2 on x86-64).
     Portable,
-    /// AVX2 and FMA (FMA is never used for a·b + c: Rust does not contract).
+    /// AVX2 and FMA (used only where the code asks for a fused multiply-add: Rust does not
+    /// contract a·b + c).
     Avx2,
     /// AVX-512 F/DQ/VL/BW.
     Avx512,
@@ -143,6 +146,71 @@ pub trait Lanes: KernelReal {
     /// `rest` (only required to be finite) is not a sane trajectory: lane by lane
     /// `!v.is_finite() || |v| > bound` over `plant`, `!v.is_finite()` over `rest`.
     fn insane(plant: &[Self], rest: &[&[Self]], bound: f64) -> Self::Mask;
+}
+
+/// While alive, subnormal numbers are flushed to zero on this thread (x86-64: MXCSR's FTZ
+/// and DAZ bits; elsewhere nothing changes); dropping it restores the previous mode.
+///
+/// The lane path runs in this mode: the adapted weights start at zero, and products of the
+/// networks' small early values fall below 2⁻¹⁰²² there, where every operation on them takes
+/// a microcode assist of about a hundred cycles (the first hundred steps of a plant cost
+/// 1.5× the later ones). Flushed values are below 2.3·10⁻³⁰⁸ in magnitude, far beneath the
+/// 1e-9 relative agreement with the IEEE `f64` reference path. Traced runs of the lane path
+/// ([`crate::sim::lanes::simulate_lane_arithmetic`]) use the same mode, so they stay
+/// bit-identical to it.
+pub struct FlushSubnormals {
+    #[cfg(target_arch = "x86_64")]
+    saved: u32,
+}
+
+#[cfg(target_arch = "x86_64")]
+const MXCSR_FTZ_DAZ: u32 = 0x8040;
+
+impl FlushSubnormals {
+    /// Flushes subnormals on this thread until the value is dropped.
+    pub fn new() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let saved = read_mxcsr();
+            write_mxcsr(saved | MXCSR_FTZ_DAZ);
+            Self { saved }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        Self {}
+    }
+}
+
+impl Default for FlushSubnormals {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Drop for FlushSubnormals {
+    fn drop(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        write_mxcsr(self.saved);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+fn read_mxcsr() -> u32 {
+    let mut v: u32 = 0;
+    // SAFETY: stmxcsr stores the 32-bit control register at the address given, a valid u32
+    // of ours; SSE is part of x86-64.
+    unsafe {
+        std::arch::asm!("stmxcsr [{}]", in(reg) &mut v, options(nostack, preserves_flags));
+    }
+    v
+}
+
+#[cfg(target_arch = "x86_64")]
+fn write_mxcsr(v: u32) {
+    // SAFETY: ldmxcsr loads the control register from a valid u32; the values written are a
+    // value read from it with the FTZ and DAZ bits set, or that value itself.
+    unsafe {
+        std::arch::asm!("ldmxcsr [{}]", in(reg) &v, options(nostack, preserves_flags, readonly));
+    }
 }
 
 /// The scalar kernel of `f` on each lane where `m` holds, else the lane itself (the slow

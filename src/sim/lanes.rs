@@ -4,11 +4,11 @@
 //!
 //! It mirrors [`super::run::simulate_loop`] lane by lane: each lane has its own step `dt` (s),
 //! number of steps, settling sample and metrics accumulator, samples at t = n·dt after each
-//! step, and the same divergence test after each memory update. Since every vector
-//! operation is the element-wise IEEE operation and exp/sin/cos are the kernels the scalar
-//! `f64` path uses ([`crate::real::kernels`]), each plant's metrics, `t_diverged`, step count
-//! and final state are bit-identical to the scalar path's, whichever lane, pack, thread or
-//! chunk it runs in.
+//! step, and the same divergence test after each memory update. Every vector operation is
+//! the element-wise IEEE operation (exp with fused multiply-adds, [`crate::real::kernels`]),
+//! so each plant's metrics, `t_diverged`, step count and final state are bit-identical to
+//! the scalar loop in [`crate::real::scalar::LaneF64`], whichever lane, pack, width, thread or chunk
+//! it runs in, and within 1e-9 relative of the `f64` reference path (`tests/lanes.rs`).
 //!
 //! Lanes are refilled: a worker takes plant indices from a shared counter, and a lane whose
 //! plant has finished (or diverged) takes the next one, so plants of different lengths and
@@ -24,7 +24,8 @@ use crate::layout::*;
 use crate::model::params::RunParams;
 use crate::model::signals::DisturbanceWindow;
 pub use crate::real::lanes::Isa;
-use crate::real::lanes::{portable, Lanes};
+use crate::real::lanes::{portable, FlushSubnormals, Lanes};
+use crate::real::scalar::LaneF64;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// How many plants share a vector, and the instructions that compute it.
@@ -81,6 +82,9 @@ struct Pack<L> {
     mu: [L; MEM_LEN],
     k1: [L; STATE_LEN],
     scratch: Rk4InPlace<L, STATE_LEN>,
+    /// The initial state of every lane's plant (valid after [`Dispatch::initial`]).
+    x0: [L; STATE_LEN],
+    mu0: [L; MEM_LEN],
 }
 
 /// What one sample needs: e = q − q_d, u and i, per joint.
@@ -130,8 +134,21 @@ fn advance<L: Lanes>(pk: &mut Pack<L>) -> L::Mask {
     advance!(pk)
 }
 
+/// The initial state of every lane's plant from the coefficients in the pack, into `x0` and
+/// `mu0` (lane by lane the [`LaneF64`] computation: what `simulate::<LaneF64>` starts from).
+#[inline(always)]
+fn initial<L: Lanes>(pk: &mut Pack<L>) {
+    (pk.x0, pk.mu0) = pk.cl.initial_state();
+}
+
 macro_rules! isa_variant {
-    ($top:ident, $advance:ident, $features:literal) => {
+    ($top:ident, $advance:ident, $initial:ident, $features:literal) => {
+        /// [`initial`] compiled for the named instruction set.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $features)]
+        unsafe fn $initial<L: Lanes>(pk: &mut Pack<L>) {
+            initial(pk)
+        }
         /// [`top`] compiled for the named instruction set.
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = $features)]
@@ -147,10 +164,11 @@ macro_rules! isa_variant {
     };
 }
 
-isa_variant!(top_avx2, advance_avx2, "avx2,fma");
+isa_variant!(top_avx2, advance_avx2, initial_avx2, "avx2,fma");
 isa_variant!(
     top_avx512,
     advance_avx512,
+    initial_avx512,
     "avx2,fma,avx512f,avx512dq,avx512vl,avx512bw"
 );
 
@@ -158,6 +176,7 @@ isa_variant!(
 trait Dispatch: Lanes {
     fn top(pk: &mut Pack<Self>) -> Sampled<Self>;
     fn advance(pk: &mut Pack<Self>) -> Self::Mask;
+    fn initial(pk: &mut Pack<Self>);
 }
 
 macro_rules! portable_dispatch {
@@ -168,6 +187,9 @@ macro_rules! portable_dispatch {
             }
             fn advance(pk: &mut Pack<Self>) -> Self::Mask {
                 advance(pk)
+            }
+            fn initial(pk: &mut Pack<Self>) {
+                initial(pk)
             }
         }
     };
@@ -186,10 +208,13 @@ impl Dispatch for crate::real::lanes::avx2::F64x4 {
     fn advance(pk: &mut Pack<Self>) -> Self::Mask {
         unsafe { advance_avx2(pk) }
     }
+    fn initial(pk: &mut Pack<Self>) {
+        unsafe { initial_avx2(pk) }
+    }
 }
 
 macro_rules! isa_dispatch {
-    ($t:ty, $top:ident, $advance:ident) => {
+    ($t:ty, $top:ident, $advance:ident, $initial:ident) => {
         #[cfg(target_arch = "x86_64")]
         impl Dispatch for $t {
             fn top(pk: &mut Pack<Self>) -> Sampled<Self> {
@@ -198,15 +223,24 @@ macro_rules! isa_dispatch {
             fn advance(pk: &mut Pack<Self>) -> Self::Mask {
                 unsafe { $advance(pk) }
             }
+            fn initial(pk: &mut Pack<Self>) {
+                unsafe { $initial(pk) }
+            }
         }
     };
 }
 isa_dispatch!(
     crate::real::lanes::avx512::F64x8,
     top_avx512,
-    advance_avx512
+    advance_avx512,
+    initial_avx512
 );
-isa_dispatch!(crate::real::lanes::avx2::F64x8, top_avx2, advance_avx2);
+isa_dispatch!(
+    crate::real::lanes::avx2::F64x8,
+    top_avx2,
+    advance_avx2,
+    initial_avx2
+);
 
 /// The bookkeeping of one lane (all in f64, exactly as the scalar loop keeps it).
 struct Slot {
@@ -220,9 +254,9 @@ struct Slot {
     acc: MetricsAcc,
 }
 
-/// The scalar closed loop of `p`, with closed windows up to `n_dist`.
-fn scalar_loop(p: &RunParams, n_dist: usize) -> ClosedLoop<f64> {
-    let mut cl = ClosedLoop::<f64>::new(p);
+/// The closed loop of `p` for one lane, with closed windows up to `n_dist`.
+fn scalar_loop(p: &RunParams, n_dist: usize) -> ClosedLoop<LaneF64> {
+    let mut cl = ClosedLoop::<LaneF64>::new(p);
     cl.disturbances.resize(n_dist, DisturbanceWindow::closed());
     cl
 }
@@ -237,29 +271,32 @@ impl<L: Lanes> Pack<L> {
             mu: [L::zero(); MEM_LEN],
             k1: [L::zero(); STATE_LEN],
             scratch: Rk4InPlace::default(),
+            x0: [L::zero(); STATE_LEN],
+            mu0: [L::zero(); MEM_LEN],
         })
     }
 
-    /// Puts `cl`'s coefficients and initial state, dt and n = 0 into lane j.
-    fn load(&mut self, j: usize, cl: &ClosedLoop<f64>, dt: f64) {
-        let c = cl.coeffs();
-        let mut it = c.iter();
+    /// Puts `cl`'s coefficients into lane j (`buf`: room for them, reused from plant to
+    /// plant). The lane starts with [`Pack::restart`].
+    fn load(&mut self, j: usize, cl: &mut ClosedLoop<LaneF64>, buf: &mut Vec<f64>) {
+        buf.clear();
+        cl.visit(&mut |_, v| buf.extend(v.iter().map(|c| c.0)));
+        let mut it = buf.iter();
         self.cl.visit(&mut |_, v| {
             for x in v.iter_mut() {
                 x.set_lane(j, *it.next().expect("same coefficient count"));
             }
         });
-        self.restart(j, cl, dt);
     }
 
-    /// Puts `cl`'s initial state, dt and n = 0 into lane j (its coefficients stay).
-    fn restart(&mut self, j: usize, cl: &ClosedLoop<f64>, dt: f64) {
-        let (x0, mu0) = cl.initial_state();
-        for (v, x) in self.x.iter_mut().zip(x0) {
-            v.set_lane(j, x);
+    /// Puts the initial state of lane j's plant (from `x0`, `mu0`), dt and n = 0 into
+    /// lane j.
+    fn restart(&mut self, j: usize, dt: f64) {
+        for (v, x) in self.x.iter_mut().zip(&self.x0) {
+            v.set_lane(j, x.lane(j));
         }
-        for (v, m) in self.mu.iter_mut().zip(mu0) {
-            v.set_lane(j, m);
+        for (v, m) in self.mu.iter_mut().zip(&self.mu0) {
+            v.set_lane(j, m.lane(j));
         }
         self.h.set_lane(j, dt);
         self.n.set_lane(j, 0.0);
@@ -279,13 +316,25 @@ impl<L: Lanes> Pack<L> {
         self.n.set_lane(to, self.n.lane(from));
     }
 
-    /// The run output of the plant in lane j, which has made `steps` steps.
-    fn output(&self, j: usize, acc: &MetricsAcc, steps: usize, t_div: Option<f64>) -> RunOutput {
+    /// The run output of the plant in lane j, which has made `steps` steps (its final state
+    /// only if `state`, else empty).
+    fn output(
+        &self,
+        j: usize,
+        acc: &MetricsAcc,
+        steps: usize,
+        t_div: Option<f64>,
+        state: bool,
+    ) -> RunOutput {
         let g_hat_end = std::array::from_fn(|i| self.x[OFF_GHAT + i].lane(j));
         RunOutput {
             metrics: acc.finish(g_hat_end, steps, t_div),
             trace: Vec::new(),
-            final_state: self.x.iter().map(|v| v.lane(j)).collect(),
+            final_state: if state {
+                self.x.iter().map(|v| v.lane(j)).collect()
+            } else {
+                Vec::new()
+            },
         }
     }
 }
@@ -295,15 +344,24 @@ struct Worker<'a, L> {
     plants: &'a [RunParams],
     next: &'a AtomicUsize,
     n_dist: usize,
+    /// Whether outputs carry the final state.
+    state: bool,
     /// The shared counter has passed the last plant.
     exhausted: bool,
     pk: Box<Pack<L>>,
     slots: Vec<Slot>,
+    /// Lanes whose sample at the current step is still to be taken.
+    pending: Vec<bool>,
+    /// Room for one plant's coefficients.
+    buf: Vec<f64>,
 }
 
 impl<L: Dispatch> Worker<'_, L> {
-    /// Gives every lane without a plant the next one, while there are any.
-    fn refill(&mut self) {
+    /// Gives every lane without a plant the next one, while there are any; true if some
+    /// lane got one (it is then pending).
+    fn refill(&mut self) -> bool {
+        let mut fresh = [false; 8]; // L::N is 4 or 8
+        let mut any = false;
         for j in 0..L::N {
             if self.slots[j].plant.is_some() || self.exhausted {
                 continue;
@@ -314,7 +372,7 @@ impl<L: Dispatch> Worker<'_, L> {
                 continue;
             };
             self.pk
-                .load(j, &scalar_loop(p, self.n_dist), p.simulation.dt);
+                .load(j, &mut scalar_loop(p, self.n_dist), &mut self.buf);
             self.slots[j] = Slot {
                 plant: Some(k),
                 last: Some(k),
@@ -323,35 +381,71 @@ impl<L: Dispatch> Worker<'_, L> {
                 dt: p.simulation.dt,
                 acc: MetricsAcc::new(p.simulation.n_settle()),
             };
+            self.pending[j] = true;
+            fresh[j] = true;
+            any = true;
         }
+        if any {
+            // The initial states of the new plants, for the whole pack at once.
+            L::initial(&mut self.pk);
+            for j in 0..L::N {
+                if fresh[j] {
+                    self.pk.restart(j, self.slots[j].dt);
+                }
+            }
+        }
+        any
     }
 
     /// Puts lane j, which has no plant, on a benign state.
     fn park(&mut self, j: usize) {
         if let Some(k) = self.slots[j].last {
-            let p = &self.plants[k];
-            self.pk
-                .restart(j, &scalar_loop(p, self.n_dist), p.simulation.dt);
+            L::initial(&mut self.pk);
+            self.pk.restart(j, self.plants[k].simulation.dt);
         } else if let Some(from) = self.slots.iter().position(|s| s.last.is_some()) {
             self.pk.copy_lane(from, j);
             self.slots[j].last = self.slots[from].last;
         }
     }
 
-    /// One step of every lane; finished plants go to `done`.
-    fn step(&mut self, done: &mut dyn FnMut(usize, RunOutput)) {
-        let s = L::top(&mut self.pk);
+    /// Takes the pending samples of `s`; a plant that has made its last step goes to `done`.
+    /// True if one did (its lane is free).
+    fn sample(&mut self, s: &Sampled<L>, done: &mut dyn FnMut(usize, RunOutput)) -> bool {
+        let mut freed = false;
         for j in 0..L::N {
-            let Some(k) = self.slots[j].plant else {
+            if !std::mem::take(&mut self.pending[j]) {
+                continue;
+            }
+            let slot = &mut self.slots[j];
+            let Some(k) = slot.plant else {
                 continue;
             };
-            let slot = &mut self.slots[j];
             let lane = |v: &[L; 3]| std::array::from_fn(|i| v[i].lane(j));
             slot.acc.sample(slot.n, lane(&s.e), lane(&s.u), lane(&s.i));
             if slot.n == slot.n_steps {
-                done(k, self.pk.output(j, &slot.acc, slot.n, None));
+                done(k, self.pk.output(j, &slot.acc, slot.n, None, self.state));
                 slot.plant = None;
+                freed = true;
             }
+        }
+        freed
+    }
+
+    /// One step of every lane; finished plants go to `done`. A lane freed by a plant's last
+    /// sample takes the next plant before the step (the sample at t = 0 is then evaluated
+    /// for the whole pack again: a quarter of a step rather than a step idle).
+    fn step(&mut self, done: &mut dyn FnMut(usize, RunOutput)) {
+        for j in 0..L::N {
+            self.pending[j] = self.slots[j].plant.is_some();
+        }
+        loop {
+            let s = L::top(&mut self.pk);
+            if !self.sample(&s, done) || !self.refill() {
+                break;
+            }
+        }
+        if self.slots.iter().all(|s| s.plant.is_none()) {
+            return;
         }
         let bad = L::advance(&mut self.pk);
         for j in 0..L::N {
@@ -362,7 +456,7 @@ impl<L: Dispatch> Worker<'_, L> {
                     slot.n += 1;
                     if diverged {
                         let t = slot.n as f64 * slot.dt;
-                        done(k, self.pk.output(j, &slot.acc, slot.n, Some(t)));
+                        done(k, self.pk.output(j, &slot.acc, slot.n, Some(t), self.state));
                         slot.plant = None;
                         self.park(j);
                     }
@@ -376,10 +470,12 @@ impl<L: Dispatch> Worker<'_, L> {
 
 /// Integrates plants `plants[k]` for k taken from `next` (shared between workers) until
 /// none is left, `L::N` at a time; `done(k, output)` receives each result (with an empty
-/// trace). Results do not depend on which worker or lane integrates a plant.
+/// trace, and an empty final state unless `state`). Results do not depend on which worker
+/// or lane integrates a plant.
 fn run_worker_on<L: Dispatch>(
     plants: &[RunParams],
     next: &AtomicUsize,
+    state: bool,
     done: &mut dyn FnMut(usize, RunOutput),
 ) {
     let n_dist = plants
@@ -391,6 +487,7 @@ fn run_worker_on<L: Dispatch>(
         plants,
         next,
         n_dist,
+        state,
         exhausted: false,
         pk: Pack::new(n_dist),
         slots: (0..L::N)
@@ -403,6 +500,8 @@ fn run_worker_on<L: Dispatch>(
                 acc: MetricsAcc::new(0),
             })
             .collect(),
+        pending: vec![false; L::N],
+        buf: Vec::with_capacity(ClosedLoop::<f64>::n_coeffs(n_dist)),
     };
     loop {
         w.refill();
@@ -418,13 +517,16 @@ fn run_worker_on<L: Dispatch>(
     }
 }
 
-/// [`run_worker_on`] with the vector type of `cfg`.
+/// [`run_worker_on`] with the vector type of `cfg`, subnormals flushed to zero
+/// ([`FlushSubnormals`]).
 pub fn run_worker(
     cfg: LaneConfig,
     plants: &[RunParams],
     next: &AtomicUsize,
+    state: bool,
     done: &mut dyn FnMut(usize, RunOutput),
 ) {
+    let _mode = FlushSubnormals::new();
     // A configuration built by hand (its fields are public) may name an instruction set
     // this processor lacks: run the portable code then, never the intrinsics.
     let isa = if cfg.isa.available() {
@@ -434,21 +536,34 @@ pub fn run_worker(
     };
     match (cfg.lanes, isa) {
         #[cfg(target_arch = "x86_64")]
-        (8, Isa::Avx512) => run_worker_on::<crate::real::lanes::avx512::F64x8>(plants, next, done),
+        (8, Isa::Avx512) => {
+            run_worker_on::<crate::real::lanes::avx512::F64x8>(plants, next, state, done)
+        }
         #[cfg(target_arch = "x86_64")]
-        (4, Isa::Avx2) => run_worker_on::<crate::real::lanes::avx2::F64x4>(plants, next, done),
+        (4, Isa::Avx2) => {
+            run_worker_on::<crate::real::lanes::avx2::F64x4>(plants, next, state, done)
+        }
         #[cfg(target_arch = "x86_64")]
-        (8, Isa::Avx2) => run_worker_on::<crate::real::lanes::avx2::F64x8>(plants, next, done),
-        (8, _) => run_worker_on::<portable::F64x8>(plants, next, done),
-        _ => run_worker_on::<portable::F64x4>(plants, next, done),
+        (8, Isa::Avx2) => {
+            run_worker_on::<crate::real::lanes::avx2::F64x8>(plants, next, state, done)
+        }
+        (8, _) => run_worker_on::<portable::F64x8>(plants, next, state, done),
+        _ => run_worker_on::<portable::F64x4>(plants, next, state, done),
     }
+}
+
+/// One plant alone, with the lane path's arithmetic ([`LaneF64`], subnormals flushed as in
+/// [`run_worker`]): bit-identical to its result on the lane path, and traced if asked.
+pub fn simulate_lane_arithmetic(p: &RunParams, trace_every: Option<usize>) -> RunOutput {
+    let _mode = FlushSubnormals::new();
+    super::run::simulate::<LaneF64>(p, trace_every)
 }
 
 /// Integrates `plants` on this thread, `cfg.lanes` at a time; outputs in input order.
 pub fn simulate_lanes(plants: &[RunParams], cfg: LaneConfig) -> Vec<RunOutput> {
     let next = AtomicUsize::new(0);
     let mut out: Vec<Option<RunOutput>> = vec![None; plants.len()];
-    run_worker(cfg, plants, &next, &mut |k, o| out[k] = Some(o));
+    run_worker(cfg, plants, &next, true, &mut |k, o| out[k] = Some(o));
     out.into_iter()
         .map(|o| o.expect("every plant is integrated"))
         .collect()

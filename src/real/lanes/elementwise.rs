@@ -73,6 +73,22 @@ macro_rules! lane_type {
             pub fn from_array(a: [f64; $n]) -> Self {
                 Self($crate::real::lanes::elementwise::Store::from_array(a))
             }
+            /// The lanes in place: one load or store per lane rather than a round trip of the
+            /// whole vector through an array (which stalls store forwarding).
+            #[inline(always)]
+            fn lanes(&self) -> &[f64; $n] {
+                const { assert!(std::mem::size_of::<$store>() == 8 * $n) };
+                // SAFETY: the storage is `$n` f64 in lane order (an array, or a register type
+                // of the same size whose `to_array` is a transmute), aligned at least as an
+                // f64, and every bit pattern is valid for both views.
+                unsafe { &*(self as *const Self as *const [f64; $n]) }
+            }
+            /// [`Self::lanes`], mutable.
+            #[inline(always)]
+            fn lanes_mut(&mut self) -> &mut [f64; $n] {
+                // SAFETY: as in `lanes`.
+                unsafe { &mut *(self as *mut Self as *mut [f64; $n]) }
+            }
             #[inline(always)]
             fn map(self, f: impl Fn(f64) -> f64) -> Self {
                 let a = self.to_array();
@@ -170,7 +186,7 @@ macro_rules! lane_type {
             }
             #[inline(always)]
             fn exp(self) -> Self {
-                $crate::real::kernels::exp(self)
+                $crate::real::kernels::exp_fma(self)
             }
             #[inline(always)]
             fn sin(self) -> Self {
@@ -229,6 +245,15 @@ macro_rules! lane_type {
             fn map_where(self, m: $mask, f: fn(f64) -> f64) -> Self {
                 Self::from_array($crate::real::lanes::map_lanes(self.to_array(), m.0, f))
             }
+            #[inline(always)]
+            fn mul_add(self, a: Self, b: Self) -> Self {
+                let (x, a, b) = (self.to_array(), a.to_array(), b.to_array());
+                let mut o = [0.0; $n];
+                for i in 0..$n {
+                    o[i] = f64::mul_add(x[i], a[i], b[i]);
+                }
+                Self::from_array(o)
+            }
         }
 
         impl $crate::real::lanes::Lanes for $name {
@@ -236,13 +261,11 @@ macro_rules! lane_type {
             const ISA: $crate::real::lanes::Isa = $isa;
             #[inline(always)]
             fn lane(&self, j: usize) -> f64 {
-                self.to_array()[j]
+                self.lanes()[j]
             }
             #[inline(always)]
             fn set_lane(&mut self, j: usize, v: f64) {
-                let mut a = self.to_array();
-                a[j] = v;
-                *self = Self::from_array(a);
+                self.lanes_mut()[j] = v;
             }
             #[inline(always)]
             fn mask_lane(m: $mask, j: usize) -> bool {

@@ -1,5 +1,6 @@
-//! Each lane type's kernels and divergence test against the scalar `f64` ones, bit for bit,
-//! on every type this processor can run.
+//! Each lane type's kernels and divergence test against the scalar ones, bit for bit, on
+//! every type this processor can run (exp against [`crate::real::kernels::exp_fma`], the
+//! lanes' exp; sin and cos against `f64`'s).
 
 use super::*;
 use crate::real::Real;
@@ -39,16 +40,19 @@ fn check<L: Lanes>(seed: u64) {
         }
         type Pair<L> = (&'static str, fn(L) -> L, fn(f64) -> f64);
         let fs: [Pair<L>; 3] = [
-            ("exp", L::exp, <f64 as Real>::exp),
+            ("exp", L::exp, crate::real::kernels::exp_fma::<f64>),
             ("sin", L::sin, <f64 as Real>::sin),
             ("cos", L::cos, <f64 as Real>::cos),
         ];
         for (name, fv, f1) in fs {
             let r = fv(v);
             for (j, &x) in a.iter().enumerate().take(L::N) {
+                // Bit for bit, except that any NaN equals any NaN (the sign and payload of a
+                // NaN result depend on which operand an instruction passes through).
+                let canonical = |y: f64| if y.is_nan() { f64::NAN } else { y }.to_bits();
                 assert_eq!(
-                    r.lane(j).to_bits(),
-                    f1(x).to_bits(),
+                    canonical(r.lane(j)),
+                    canonical(f1(x)),
                     "{name}({x:e}) in lane {j} of {:?} (trial {trial})",
                     L::ISA
                 );
