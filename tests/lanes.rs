@@ -1,7 +1,7 @@
 //! The lane path against the scalar reference path, plant by plant, for every lane width and
 //! instruction set this processor has: every metric and the final state within [`REL`]
-//! relative (the lane types' exp uses fused multiply-adds and the lane path flushes
-//! subnormals, the `f64` reference does neither), `diverged`, `t_diverged` and the step count
+//! relative (the lane types' exp uses fused multiply-adds, the `f64` reference does not),
+//! `diverged`, `t_diverged` and the step count
 //! identical; and bit-identical to one plant alone in the lanes' arithmetic
 //! (`simulate_lane_arithmetic`, what `replay` of a lane-path campaign runs), so that a
 //! plant's bits depend neither on its lane, pack or width nor on the path that replays it.

@@ -1,8 +1,7 @@
 //! The CPU backend: the closed loop of [`crate::sim`] with rayon spreading plants over
 //! threads, either one plant at a time in f64 or f32 (the scalar reference path) or, in f64,
 //! several plants per SIMD vector ([`crate::sim::lanes`], the default). The two agree within
-//! 1e-9 relative (the lanes' exp uses fused multiply-adds, and the lane path flushes
-//! subnormals to zero); traced runs of the lane path use the lanes' arithmetic
+//! 1e-9 relative (the lanes' exp uses fused multiply-adds); traced runs of the lane path use the lanes' arithmetic
 //! ([`simulate_lane_arithmetic`]) and reproduce its results exactly; and a plant's
 //! result depends neither on the number of threads nor on the lane, pack or chunk it falls in.
 

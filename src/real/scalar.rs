@@ -114,8 +114,8 @@ impl kernels::KernelReal for f64 {
 /// One plant in f64 computed exactly as one lane of the SIMD lane types computes it: IEEE
 /// f64 arithmetic, the same sin and cos as `f64`, and the lane types' exp
 /// ([`kernels::exp_fma`], with fused multiply-adds). The traced runs that must reproduce a
-/// lane-path campaign bit for bit (`replay` of a plant of a default CPU campaign) use it,
-/// with subnormals flushed as on the lane path (`crate::sim::lanes::simulate_lane_arithmetic`);
+/// lane-path campaign bit for bit (`replay` of a plant of a default CPU campaign) use it
+/// (`crate::sim::lanes::simulate_lane_arithmetic`);
 /// `f64` itself stays the reference, within 1e-9 relative of it (`tests/lanes.rs`).
 #[derive(Clone, Copy, Debug, PartialEq, PartialOrd, Default)]
 #[repr(transparent)]

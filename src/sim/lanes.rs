@@ -24,7 +24,7 @@ use crate::layout::*;
 use crate::model::params::RunParams;
 use crate::model::signals::DisturbanceWindow;
 pub use crate::real::lanes::Isa;
-use crate::real::lanes::{portable, FlushSubnormals, Lanes};
+use crate::real::lanes::{portable, Lanes};
 use crate::real::scalar::LaneF64;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -517,8 +517,7 @@ fn run_worker_on<L: Dispatch>(
     }
 }
 
-/// [`run_worker_on`] with the vector type of `cfg`, subnormals flushed to zero
-/// ([`FlushSubnormals`]).
+/// [`run_worker_on`] with the vector type of `cfg`.
 pub fn run_worker(
     cfg: LaneConfig,
     plants: &[RunParams],
@@ -526,7 +525,6 @@ pub fn run_worker(
     state: bool,
     done: &mut dyn FnMut(usize, RunOutput),
 ) {
-    let _mode = FlushSubnormals::new();
     // A configuration built by hand (its fields are public) may name an instruction set
     // this processor lacks: run the portable code then, never the intrinsics.
     let isa = if cfg.isa.available() {
@@ -552,10 +550,8 @@ pub fn run_worker(
     }
 }
 
-/// One plant alone, with the lane path's arithmetic ([`LaneF64`], subnormals flushed as in
-/// [`run_worker`]): bit-identical to its result on the lane path, and traced if asked.
+/// One plant alone, with the lane path's arithmetic ([`LaneF64`]): bit-identical to its result on the lane path, and traced if asked.
 pub fn simulate_lane_arithmetic(p: &RunParams, trace_every: Option<usize>) -> RunOutput {
-    let _mode = FlushSubnormals::new();
     super::run::simulate::<LaneF64>(p, trace_every)
 }
 
