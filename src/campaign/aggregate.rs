@@ -63,12 +63,39 @@ pub fn aggregate(
     release_freed_memory();
     let cols = &streamed.columns;
     let n = range.len();
-    let (metrics, histograms, ranks, tails) = column_statistics(stage, cols, spec, n)?;
+    // The column statistics and the Spearman ranking beside the PRCC, when both fit in
+    // memory at once (not at a million plants: one after the other there, each on every
+    // core).
+    let statistics = || -> Result<_, CampaignError> {
+        let (metrics, histograms, ranks, tails) = column_statistics(stage, cols, spec, n)?;
+        release_freed_memory();
+        let sensitivity = ranking::rank_parameters(cols, &params, &ranks)?;
+        Ok((metrics, histograms, tails, sensitivity))
+    };
+    let correlations = || super::analysis::correlations(cols, c, &range);
+    let beside = ranking::BYTES_PER_PLANT * ranking::columns_at_once(n)
+        + super::analysis::correlation_bytes_per_plant(params.len());
+    let (stats, corr) = if beside.saturating_mul(n) <= ranking::AGGREGATE_MEMORY {
+        rayon::join(statistics, correlations)
+    } else {
+        // One thread for the PRCC too: its parameters' ranks, built in parallel, would
+        // hold several columns more at once.
+        let stats = statistics();
+        let corr = match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
+            Ok(pool) => pool.install(correlations),
+            Err(_) => correlations(),
+        };
+        (stats, corr)
+    };
+    let (metrics, histograms, tails, sensitivity) = stats?;
+    let corr = corr?;
     release_freed_memory();
-    let sensitivity = ranking::rank_parameters(cols, &params, &ranks)?;
-    release_freed_memory();
-    let scatters = scatter_figures(stage, cols, &params, &sensitivity, spec, n)?;
-    let analysis = super::analysis::analyse(stage, cols, c, &range, &sensitivity, &tails)?;
+    // Every figure left, in parallel.
+    let (scatters, analysis) = rayon::join(
+        || scatter_figures(stage, cols, &params, &sensitivity, spec, n),
+        || super::analysis::analyse(stage, cols, c, &range, corr, &sensitivity, &tails),
+    );
+    let (scatters, analysis) = (scatters?, analysis?);
     release_freed_memory();
     let summary = Summary {
         scenario_sha256: c.hash.clone(),
@@ -177,7 +204,7 @@ fn one_column(
     let mask = Mask::finite(&finite);
     finite.retain(|x| x.is_finite());
     let (mean, std) = stats::summary::mean_std(&finite);
-    let keyed = ranking::sort_keys(&finite);
+    let keyed = ranking::sort_keys(&finite, ranking::columns_at_once(n) == 1);
     drop(finite);
     let (order, sorted) = ranking::split_sorted(keyed);
     let s = stats::summary::with_order_statistics(mean, std, &sorted);
@@ -241,7 +268,8 @@ fn histogram_caption(s: &MetricSummary, n: usize, unit: &str) -> String {
     }
 }
 
-/// A scatter plot of each metric column against its most influential parameter.
+/// A scatter plot of each metric column against its most influential parameter, the
+/// figures drawn in parallel (each reads only its subsample of two columns).
 fn scatter_figures(
     stage: &Staged,
     cols: &Columns,
@@ -253,43 +281,47 @@ fn scatter_figures(
     let dir = stage.path(SCATTER_DIR);
     std::fs::create_dir_all(&dir).map_err(io(&dir))?;
     let stride = n.div_ceil(SCATTER_POINTS).max(1);
-    let mut figures = Vec::new();
-    for top in stats::most_influential(sensitivity) {
-        let (Some(col), Some(p)) = (
-            MetricColumn::parse(&top.metric),
-            params.iter().position(|q| *q == top.parameter),
-        ) else {
-            continue;
-        };
-        let xs: Vec<f64> = cols.param(p)?.into_iter().step_by(stride).collect();
-        let ms: Vec<f64> = cols.metric(col)?.into_iter().step_by(stride).collect();
-        let png = dir.join(format!("{col}.png"));
-        histplot::write_scatter_png(
-            &xs,
-            &ms,
-            &ScatterPlot {
-                metric: &top.metric,
-                metric_unit: col.unit(),
-                parameter: &top.parameter,
-                parameter_unit: schema::column_unit(&top.parameter),
-                rho: Some(top.rho),
-                threshold: spec.limit_of(col),
-            },
-            &png,
-        )
-        .map_err(file_err(&png))?;
-        let caption = if stride > 1 {
-            format!("every {stride}th plant shown ({} of {n})", xs.len())
-        } else {
-            String::new()
-        };
-        let title = format!("{} vs {}", top.metric, top.parameter);
-        // Only embedded (never a file of the output): re-encoded small, which keeps the
-        // report of 10⁵ plants and more under 5 MB (20 000 points compress poorly fast).
-        crate::report::pngopt::recompress(&png).map_err(io(&png))?;
-        figures.push(Figure::from_png_file(&title, &caption, &png).map_err(io(&png))?);
-    }
-    Ok(figures)
+    let tops: Vec<(&Sensitivity, MetricColumn, usize)> = stats::most_influential(sensitivity)
+        .into_iter()
+        .filter_map(|top| {
+            Some((
+                top,
+                MetricColumn::parse(&top.metric)?,
+                params.iter().position(|q| *q == top.parameter)?,
+            ))
+        })
+        .collect();
+    tops.par_iter()
+        .map(|&(top, col, p)| {
+            let xs = cols.param_strided(p, stride)?;
+            let ms = cols.metric_strided(col, stride)?;
+            let png = dir.join(format!("{col}.png"));
+            histplot::write_scatter_png(
+                &xs,
+                &ms,
+                &ScatterPlot {
+                    metric: &top.metric,
+                    metric_unit: col.unit(),
+                    parameter: &top.parameter,
+                    parameter_unit: schema::column_unit(&top.parameter),
+                    rho: Some(top.rho),
+                    threshold: spec.limit_of(col),
+                },
+                &png,
+            )
+            .map_err(file_err(&png))?;
+            let caption = if stride > 1 {
+                format!("every {stride}th plant shown ({} of {n})", xs.len())
+            } else {
+                String::new()
+            };
+            let title = format!("{} vs {}", top.metric, top.parameter);
+            // Only embedded (never a file of the output): re-encoded small, which keeps the
+            // report of 10⁵ plants and more under 5 MB (20 000 points compress poorly fast).
+            crate::report::pngopt::recompress(&png).map_err(io(&png))?;
+            Figure::from_png_file(&title, &caption, &png).map_err(io(&png))
+        })
+        .collect()
 }
 
 // ---------------------------------------------------------------------------------------

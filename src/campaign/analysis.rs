@@ -35,8 +35,10 @@ use crate::scenario::schema;
 use crate::stats::exceedance::{
     curve_from_sorted, dkw_epsilon, exceeding_sorted, ExceedancePoint, Exceeding,
 };
+use crate::stats::prcc::Prcc;
 use crate::stats::sobol::{self, Bootstrap, DesignOutputs};
-use crate::stats::{prcc, PartialRank, Sensitivity};
+use crate::stats::{PartialRank, Sensitivity};
+use rayon::prelude::*;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
@@ -84,11 +86,19 @@ impl ColumnTail {
 }
 
 /// The numeric columns of the rows being aggregated, in plant order.
-pub trait ColumnSource {
+pub trait ColumnSource: Sync {
     /// Sampled parameter `p` (in the order of the campaign's columns).
     fn param(&self, p: usize) -> Result<Vec<f64>, CampaignError>;
     /// Metric column `c` (NaN where blank).
     fn metric(&self, c: MetricColumn) -> Result<Vec<f64>, CampaignError>;
+    /// The first `rows` values of sampled parameter `p`, in memory of their own size.
+    fn param_prefix(&self, p: usize, rows: usize) -> Result<Vec<f64>, CampaignError> {
+        self.param(p).map(|v| prefix(v, rows))
+    }
+    /// The first `rows` values of metric column `c`, in memory of their own size.
+    fn metric_prefix(&self, c: MetricColumn, rows: usize) -> Result<Vec<f64>, CampaignError> {
+        self.metric(c).map(|v| prefix(v, rows))
+    }
 }
 
 /// What the analyses add to the summary and the report.
@@ -103,13 +113,56 @@ pub struct Analysis {
     pub notes: Vec<String>,
 }
 
-/// Runs every analysis (module docs) over the rows of plants `range`; writes `sobol.json`
-/// into `stage` for a whole `saltelli` campaign.
+/// The analyses' numbers that need neither the Spearman ranking nor the column
+/// statistics ([`correlations`]), so that they can be computed beside them.
+pub struct Correlations {
+    /// The pass indicator of every plant (`None` without a spec).
+    pass: Option<Vec<bool>>,
+    /// PRCC with the metric columns.
+    prcc: Vec<PartialRank>,
+    /// PRCC with the pass indicator (when passing and failing plants are both present).
+    prcc_pass: Option<Vec<PartialRank>>,
+    /// Plants they are computed over.
+    prcc_plants: usize,
+}
+
+/// Bytes per plant that [`correlations`] holds at most (the parameters' prefixes and
+/// their ranks, a metric column and its ranks), for `params` sampled parameters.
+pub fn correlation_bytes_per_plant(params: usize) -> usize {
+    8 * (2 * params + 3)
+}
+
+/// The pass indicator and the PRCC of the rows of plants `range`.
+pub fn correlations(
+    cols: &dyn ColumnSource,
+    c: &Campaign,
+    range: &Range<usize>,
+) -> Result<Correlations, CampaignError> {
+    let names = c.plan.columns();
+    let n = range.len();
+    let pass = pass_column(cols, c.plan.spec(), n)?;
+    let both = pass
+        .as_deref()
+        .is_some_and(|p| p.iter().any(|&x| x) && p.iter().any(|&x| !x));
+    let (prcc, prcc_pass, prcc_plants) =
+        prcc_all(cols, &names, n, pass.as_deref().filter(|_| both))?;
+    Ok(Correlations {
+        pass,
+        prcc,
+        prcc_pass,
+        prcc_plants,
+    })
+}
+
+/// Runs the rest of the analyses (module docs) over the rows of plants `range`, from
+/// their [`correlations`]; writes `sobol.json` into `stage` for a whole `saltelli`
+/// campaign. The figures are drawn in parallel.
 pub fn analyse(
     stage: &Staged,
     cols: &dyn ColumnSource,
     c: &Campaign,
     range: &Range<usize>,
+    corr: Correlations,
     spearman: &[Sensitivity],
     tails: &[ColumnTail],
 ) -> Result<Analysis, CampaignError> {
@@ -118,25 +171,12 @@ pub fn analyse(
     let names = c.plan.columns();
     let spec = c.plan.spec();
     let n = range.len();
-    let pass = pass_column(cols, spec, n)?;
-    let (prcc, prcc_plants) = prcc_all(cols, &names, n)?;
-    let mut sections = vec![exceedance(&scratch, tails, spec, n)?];
-    let mut notes = Vec::new();
-    let mut sobol_file = None;
-    if let Some(base) = c.plan.saltelli_base() {
-        if range.start == 0 && range.end == c.plan.plants() {
-            let file = sobol_all(cols, c, base, pass.as_deref())?;
-            let sp = stage.path(SOBOL_FILE);
-            let text = serde_json::to_string_pretty(&file).map_err(encode_err(SOBOL_FILE))?;
-            std::fs::write(&sp, text + "\n").map_err(io(&sp))?;
-            let figs = sobol_figures(&scratch, &file)?;
-            sections.push(uq::sobol_section(&file, &figs));
-            sobol_file = Some(file);
-        } else {
-            notes.push("Sobol' indices need the whole Saltelli design: merge the shards (`edfj-mc merge`) for sobol.json.".into());
-        }
-        notes.push("A Saltelli design's plants are not independent (an AB_i row shares all but one parameter with its A row): the statistics are unbiased, but the pass rate's interval, which assumes independent plants, is too narrow; see the Sobol' section for the pass rate over block A.".into());
-    }
+    let Correlations {
+        pass,
+        prcc,
+        prcc_pass,
+        prcc_plants,
+    } = corr;
     let rows = prcc_plants;
     let threshold = crate::stats::prcc::significance95(rows, names.len());
     let info = PrccInfo {
@@ -144,16 +184,48 @@ pub fn analyse(
         plants: n,
         threshold,
     };
-    let tornado = tornado_figures(&scratch, &prcc, spearman, threshold)?;
+    // The exceedance and PRCC figures beside the Sobol' indices and the matrix.
+    let (figures, rest) = rayon::join(
+        || -> Result<_, CampaignError> {
+            Ok((
+                exceedance(&scratch, tails, spec, n)?,
+                tornado_figures(&scratch, &prcc, spearman, threshold)?,
+            ))
+        },
+        || -> Result<_, CampaignError> {
+            let mut notes = Vec::new();
+            let mut sobol = None;
+            if let Some(base) = c.plan.saltelli_base() {
+                if range.start == 0 && range.end == c.plan.plants() {
+                    let file = sobol_all(cols, c, base, pass.as_deref())?;
+                    let sp = stage.path(SOBOL_FILE);
+                    let text =
+                        serde_json::to_string_pretty(&file).map_err(encode_err(SOBOL_FILE))?;
+                    std::fs::write(&sp, text + "\n").map_err(io(&sp))?;
+                    let figs = sobol_figures(&scratch, &file)?;
+                    sobol = Some((uq::sobol_section(&file, &figs), file));
+                } else {
+                    notes.push("Sobol' indices need the whole Saltelli design: merge the shards (`edfj-mc merge`) for sobol.json.".into());
+                }
+                notes.push("A Saltelli design's plants are not independent (an AB_i row shares all but one parameter with its A row): the statistics are unbiased, but the pass rate's interval, which assumes independent plants, is too narrow; see the Sobol' section for the pass rate over block A.".into());
+            }
+            let matrix = matrix(
+                &scratch,
+                cols,
+                c,
+                pass.as_deref(),
+                (&prcc, prcc_pass.as_deref()),
+                sobol.as_ref().map(|(_, f)| f),
+            )?;
+            Ok((notes, sobol.map(|(s, _)| s), matrix))
+        },
+    );
+    let (exceedance, tornado) = figures?;
+    let (notes, sobol, matrix) = rest?;
+    let mut sections = vec![exceedance];
+    sections.extend(sobol);
     sections.push(uq::prcc_section(&prcc, spearman, &info, &tornado));
-    sections.push(matrix(
-        &scratch,
-        cols,
-        c,
-        pass.as_deref(),
-        &prcc,
-        sobol_file.as_ref(),
-    )?);
+    sections.push(matrix);
     std::fs::remove_dir_all(&scratch).map_err(io(&scratch))?;
     Ok(Analysis {
         prcc,
@@ -199,28 +271,42 @@ fn prefix(v: Vec<f64>, rows: usize) -> Vec<f64> {
     v
 }
 
-/// PRCC of every parameter with every metric column over the first [`PRCC_MAX_PLANTS`].
+/// PRCC of every parameter with every metric column over the first [`PRCC_MAX_PLANTS`],
+/// and with the pass indicator when `pass` is given (passing and failing plants both
+/// present: the scatter-plot matrix's choice, [`influential`]). The parameters' ranks are
+/// computed once for all of them ([`Prcc`]); the metric columns are loaded as many at a
+/// time as [`ranking::columns_at_once`] allows.
 fn prcc_all(
     cols: &dyn ColumnSource,
     names: &[String],
     n: usize,
-) -> Result<(Vec<PartialRank>, usize), CampaignError> {
+    pass: Option<&[bool]>,
+) -> Result<(Vec<PartialRank>, Option<Vec<PartialRank>>, usize), CampaignError> {
     let rows = n.min(PRCC_MAX_PLANTS);
     let xs: Vec<Vec<f64>> = (0..names.len())
-        .map(|p| cols.param(p).map(|v| prefix(v, rows)))
+        .map(|p| cols.param_prefix(p, rows))
         .collect::<Result<_, _>>()?;
     let px: Vec<(&str, &[f64])> = names
         .iter()
         .map(String::as_str)
         .zip(xs.iter().map(Vec::as_slice))
         .collect();
+    let mut ranker = Prcc::new(&px);
     let mut out = Vec::new();
-    for col in MetricColumn::all() {
-        let y = prefix(cols.metric(col)?, rows);
-        let name = col.to_string();
-        out.extend(prcc(&px, &[(name.as_str(), &y)]));
+    let all: Vec<MetricColumn> = MetricColumn::all().collect();
+    for group in all.chunks(super::ranking::columns_at_once(rows)) {
+        let ys: Vec<(String, Vec<f64>)> = group
+            .iter()
+            .map(|&col| Ok((col.to_string(), cols.metric_prefix(col, rows)?)))
+            .collect::<Result<_, CampaignError>>()?;
+        let my: Vec<(&str, &[f64])> = ys.iter().map(|(m, y)| (m.as_str(), y.as_slice())).collect();
+        out.extend(ranker.metrics(&my));
     }
-    Ok((out, rows))
+    let with_pass = pass.map(|p| {
+        let y: Vec<f64> = p[..rows].iter().map(|&b| f64::from(u8::from(b))).collect();
+        ranker.metrics(&[("pass", &y)])
+    });
+    Ok((out, with_pass, rows))
 }
 
 /// A figure of the report, re-encoded small first ([`crate::report::pngopt`]).
@@ -244,19 +330,20 @@ fn exceedance(
     spec: &Spec,
     n: usize,
 ) -> Result<Section, CampaignError> {
-    let mut figs = Vec::new();
+    let mut which = Vec::new();
     for m in Metric::ALL {
         let columns: Vec<MetricColumn> = m.columns().collect();
         let limits: Vec<Option<f64>> = columns.iter().map(|c| spec.limit_of(*c)).collect();
-        let groups: Vec<Vec<MetricColumn>> = if limits.windows(2).all(|w| w[0] == w[1]) {
-            vec![columns]
+        if limits.windows(2).all(|w| w[0] == w[1]) {
+            which.push((m, columns));
         } else {
-            columns.into_iter().map(|c| vec![c]).collect()
-        };
-        for g in groups {
-            figs.push(exceedance_figure(dir, tails, spec, m, &g, n)?);
+            which.extend(columns.into_iter().map(|c| (m, vec![c])));
         }
     }
+    let figs: Vec<Figure> = which
+        .par_iter()
+        .map(|(m, g)| exceedance_figure(dir, tails, spec, *m, g, n))
+        .collect::<Result<_, _>>()?;
     Ok(uq::exceedance_section(
         &figs,
         n,
@@ -524,26 +611,28 @@ fn sobol_figures(dir: &Path, file: &SobolFile) -> Result<Vec<Figure>, CampaignEr
         let outs: Vec<&SobolOutput> = m.columns().filter_map(|c| find(&c.to_string())).collect();
         groups.push((m.name().into(), outs));
     }
-    let mut figs = Vec::new();
-    for (name, outs) in groups {
-        let panels: Vec<BarPanel> = outs
-            .iter()
-            .map(|o| sobol_panel(o.output.clone(), o))
-            .collect();
-        if panels.iter().all(|p| p.rows.is_empty()) {
-            continue;
-        }
-        let title = format!("Sobol' indices of {name} (top {BAR_ROWS} parameters by ST)");
-        let path = dir.join(format!("sobol-{name}.png"));
-        let fig = BarFigure {
-            title: &title,
-            x_desc: "fraction of the output's variance",
-            x_range: -0.1..1.05,
-            legend: legend.clone(),
-        };
-        figs.push(bar_figure(&path, &fig, &panels)?);
-    }
-    Ok(figs)
+    let figs: Vec<Option<Figure>> = groups
+        .par_iter()
+        .map(|(name, outs)| {
+            let panels: Vec<BarPanel> = outs
+                .iter()
+                .map(|o| sobol_panel(o.output.clone(), o))
+                .collect();
+            if panels.iter().all(|p| p.rows.is_empty()) {
+                return Ok(None);
+            }
+            let title = format!("Sobol' indices of {name} (top {BAR_ROWS} parameters by ST)");
+            let path = dir.join(format!("sobol-{name}.png"));
+            let fig = BarFigure {
+                title: &title,
+                x_desc: "fraction of the output's variance",
+                x_range: -0.1..1.05,
+                legend: legend.clone(),
+            };
+            bar_figure(&path, &fig, &panels).map(Some)
+        })
+        .collect::<Result<_, CampaignError>>()?;
+    Ok(figs.into_iter().flatten().collect())
 }
 
 /// A bar chart of panels written to `path` and read back as a report figure.
@@ -573,65 +662,69 @@ fn tornado_figures(
             false,
         ),
     ];
-    let mut figs = Vec::new();
-    for m in Metric::ALL {
-        let panels: Vec<BarPanel> = m
-            .columns()
-            .map(|col| {
-                let name = col.to_string();
-                let rows = prcc
-                    .iter()
-                    .filter(|p| p.metric == name)
-                    .take(BAR_ROWS)
-                    .map(|p| BarRow {
-                        label: p.parameter.clone(),
-                        bars: vec![Bar {
-                            value: p.prcc,
-                            interval: None,
-                            color: if p.prcc < 0.0 {
-                                uqplot::RED
-                            } else {
-                                uqplot::BLUE
-                            },
-                        }],
-                        marker: spearman
-                            .iter()
-                            .find(|s| s.metric == name && s.parameter == p.parameter)
-                            .map(|s| s.rho),
-                    })
-                    .collect();
-                BarPanel {
-                    title: name,
-                    rows,
-                    band: Some(threshold),
-                    message: "no PRCC: the metric is constant or undefined".into(),
-                }
-            })
-            .collect();
-        if panels.iter().all(|p| p.rows.is_empty()) {
-            continue;
-        }
-        let title = format!("PRCC of {} (top {BAR_ROWS} parameters by |PRCC|)", m.name());
-        let path = dir.join(format!("prcc-{}.png", m.name()));
-        let fig = BarFigure {
-            title: &title,
-            x_desc: "PRCC",
-            x_range: -1.05..1.05,
-            legend: legend.clone(),
-        };
-        figs.push(bar_figure(&path, &fig, &panels)?);
-    }
-    Ok(figs)
+    let figs: Vec<Option<Figure>> = Metric::ALL
+        .par_iter()
+        .map(|m| {
+            let panels: Vec<BarPanel> = m
+                .columns()
+                .map(|col| {
+                    let name = col.to_string();
+                    let rows = prcc
+                        .iter()
+                        .filter(|p| p.metric == name)
+                        .take(BAR_ROWS)
+                        .map(|p| BarRow {
+                            label: p.parameter.clone(),
+                            bars: vec![Bar {
+                                value: p.prcc,
+                                interval: None,
+                                color: if p.prcc < 0.0 {
+                                    uqplot::RED
+                                } else {
+                                    uqplot::BLUE
+                                },
+                            }],
+                            marker: spearman
+                                .iter()
+                                .find(|s| s.metric == name && s.parameter == p.parameter)
+                                .map(|s| s.rho),
+                        })
+                        .collect();
+                    BarPanel {
+                        title: name,
+                        rows,
+                        band: Some(threshold),
+                        message: "no PRCC: the metric is constant or undefined".into(),
+                    }
+                })
+                .collect();
+            if panels.iter().all(|p| p.rows.is_empty()) {
+                return Ok(None);
+            }
+            let title = format!("PRCC of {} (top {BAR_ROWS} parameters by |PRCC|)", m.name());
+            let path = dir.join(format!("prcc-{}.png", m.name()));
+            let fig = BarFigure {
+                title: &title,
+                x_desc: "PRCC",
+                x_range: -1.05..1.05,
+                legend: legend.clone(),
+            };
+            bar_figure(&path, &fig, &panels).map(Some)
+        })
+        .collect::<Result<_, CampaignError>>()?;
+    Ok(figs.into_iter().flatten().collect())
 }
 
-/// The four parameters with the most influence on pass/fail, and how they were chosen.
+/// The four parameters with the most influence on pass/fail, and how they were chosen;
+/// `prcc`: the PRCC with the metrics, and with the pass indicator when passing and failing
+/// plants are both present.
 fn influential(
-    cols: &dyn ColumnSource,
     c: &Campaign,
     pass: Option<&[bool]>,
-    prcc_metrics: &[PartialRank],
+    prcc: (&[PartialRank], Option<&[PartialRank]>),
     sobol: Option<&SobolFile>,
-) -> Result<(Vec<usize>, String), CampaignError> {
+) -> (Vec<usize>, String) {
+    let (prcc_metrics, prcc_pass) = prcc;
     let names = c.plan.columns();
     let mut score = vec![f64::NEG_INFINITY; names.len()];
     let how;
@@ -646,18 +739,8 @@ fn influential(
             score[i] = p.st;
         }
         how = "the largest total Sobol' indices ST of the pass indicator".to_string();
-    } else if let (true, Some(p)) = (both, pass) {
-        let rows = p.len().min(PRCC_MAX_PLANTS);
-        let y: Vec<f64> = p[..rows].iter().map(|&b| f64::from(u8::from(b))).collect();
-        let xs: Vec<Vec<f64>> = (0..names.len())
-            .map(|i| cols.param(i).map(|v| prefix(v, rows)))
-            .collect::<Result<_, _>>()?;
-        let px: Vec<(&str, &[f64])> = names
-            .iter()
-            .map(String::as_str)
-            .zip(xs.iter().map(Vec::as_slice))
-            .collect();
-        for r in prcc(&px, &[("pass", &y)]) {
+    } else if let (true, Some(with_pass)) = (both, prcc_pass) {
+        for r in with_pass {
             if let Some(i) = names.iter().position(|n| *n == r.parameter) {
                 score[i] = r.prcc.abs();
             }
@@ -684,7 +767,7 @@ fn influential(
         order = (0..names.len()).collect();
     }
     order.truncate(MATRIX_PARAMS);
-    Ok((order, how))
+    (order, how)
 }
 
 fn matrix(
@@ -692,24 +775,24 @@ fn matrix(
     cols: &dyn ColumnSource,
     c: &Campaign,
     pass: Option<&[bool]>,
-    prcc_metrics: &[PartialRank],
+    prcc: (&[PartialRank], Option<&[PartialRank]>),
     sobol: Option<&SobolFile>,
 ) -> Result<Section, CampaignError> {
-    let (chosen, how) = influential(cols, c, pass, prcc_metrics, sobol)?;
+    let (chosen, how) = influential(c, pass, prcc, sobol);
     let names = c.plan.columns();
     if chosen.is_empty() {
         return Ok(uq::matrix_section(None, "No sampled parameters."));
     }
     let columns: Vec<Vec<f64>> = chosen
         .iter()
-        .map(|&i| cols.param(i).map(|v| prefix(v, MATRIX_POINTS)))
+        .map(|&i| cols.param_prefix(i, MATRIX_POINTS))
         .collect::<Result<_, _>>()?;
     let shown = columns[0].len();
     let pass_shown: Vec<bool> = match pass {
         Some(p) => p[..shown].to_vec(),
         None => {
-            let v = cols.metric(MetricColumn::all().next().expect("a metric"))?;
-            v[..shown].iter().map(|x| !x.is_nan()).collect()
+            let v = cols.metric_prefix(MetricColumn::all().next().expect("a metric"), shown)?;
+            v.iter().map(|x| !x.is_nan()).collect()
         }
     };
     let path: PathBuf = dir.join("matrix.png");

@@ -67,46 +67,20 @@ pub struct MetricRanks {
     pub file: Option<PathBuf>,
 }
 
-/// The integer whose order is [`f64::total_cmp`]'s (an involution on the bits).
-fn order_key(x: f64) -> i64 {
-    let b = x.to_bits() as i64;
-    b ^ (((b >> 63) as u64) >> 1) as i64
-}
-
-fn from_key(k: i64) -> f64 {
-    f64::from_bits((k ^ (((k >> 63) as u64) >> 1) as i64) as u64)
-}
-
-/// The values `xs` sorted once, as (order key, position) pairs in ascending
-/// [`f64::total_cmp`] order (equal values in any order). 16 bytes per value; `xs` may be
-/// dropped afterwards: [`split_sorted`] gives the values back.
-pub fn sort_keys(xs: &[f64]) -> Vec<(i64, u32)> {
-    let mut keyed: Vec<(i64, u32)> = xs
-        .iter()
-        .enumerate()
-        .map(|(i, &x)| (order_key(x), i as u32))
-        .collect();
-    keyed.sort_unstable_by_key(|k| k.0);
-    keyed
-}
-
-/// The positions in ascending order and the ascending values of [`sort_keys`]' result.
-pub fn split_sorted(keyed: Vec<(i64, u32)>) -> (Vec<u32>, Vec<f64>) {
-    let sorted = keyed.iter().map(|&(k, _)| from_key(k)).collect();
-    let order = keyed.iter().map(|&(_, i)| i).collect();
-    drop(keyed); // (not collected in place: that could keep its 16 bytes per value)
-    (order, sorted)
-}
+pub use crate::stats::sensitivity::{sort_keys, split_sorted};
 
 /// Sorts the finite values `xs` once: their positions in ascending order and the ascending
 /// values.
 pub fn sort_once(xs: &[f64]) -> (Vec<u32>, Vec<f64>) {
-    split_sorted(sort_keys(xs))
+    split_sorted(sort_keys(xs, false))
 }
 
 /// Writes `v` as little-endian f64 to `path`.
 pub fn write_f64(path: &Path, v: &[f64]) -> Result<(), CampaignError> {
-    let f = std::fs::File::create(path).map_err(io(path))?;
+    let mut f = std::fs::File::create(path).map_err(io(path))?;
+    if cfg!(target_endian = "little") {
+        return f.write_all(bytemuck::cast_slice(v)).map_err(io(path));
+    }
     let mut w = BufWriter::with_capacity(1 << 16, f);
     for x in v {
         w.write_all(&x.to_le_bytes()).map_err(io(path))?;
@@ -145,7 +119,8 @@ fn param_ranks(
     if !xm.iter().all(|v| v.is_finite()) {
         return Ok(None);
     }
-    let keyed = sort_keys(&xm);
+    // One column at a time (a million plants): the sort on every core instead.
+    let keyed = sort_keys(&xm, columns_at_once(xm.len()) == 1);
     drop(xm);
     let (order, sorted) = split_sorted(keyed);
     write_ranks(file, &order, &sorted)
@@ -195,6 +170,7 @@ fn accumulate(
         .map(|(p, _)| Blocks::open(p))
         .collect::<Result<_, _>>()?;
     let mut moments = vec![vec![Moments::default(); metrics.len()]; params.len()];
+    let mys: Vec<f64> = metrics.iter().map(|(_, m)| *m).collect();
     let mut xs = vec![Vec::new(); params.len()];
     let mut ys = vec![Vec::new(); metrics.len()];
     let mut done = 0;
@@ -209,11 +185,7 @@ fn accumulate(
         moments
             .par_iter_mut()
             .zip(xs.par_iter().zip(params.par_iter()))
-            .for_each(|(row, (x, (_, mx)))| {
-                for ((m, y), (_, my)) in row.iter_mut().zip(&ys).zip(metrics) {
-                    m.add(x, y, *mx, *my);
-                }
-            });
+            .for_each(|(row, (x, (_, mx)))| Moments::add_many(row, x, &ys, *mx, &mys));
         done += rows;
     }
     Ok(moments)

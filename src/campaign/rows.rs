@@ -92,28 +92,110 @@ pub fn stream(
     let plants_path = stage.path("plants.csv");
     fault::io("stage").map_err(io(&plants_path))?;
     let file = std::fs::File::create(&plants_path).map_err(io(&plants_path))?;
-    let mut out = BufWriter::with_capacity(1 << 18, file);
-    writeln!(out, "{header}").map_err(io(&plants_path))?;
-    let mut out = Sinks {
-        csv: out,
-        parquet: PlantsParquet::create(
-            &stage.path(parquetfile::FILE),
-            params,
-            plan.saltelli_base().is_some(),
-        )?,
-    };
+    let mut csv = BufWriter::with_capacity(1 << 18, file);
+    writeln!(csv, "{header}").map_err(io(&plants_path))?;
+    let parquet = PlantsParquet::create(
+        &stage.path(parquetfile::FILE),
+        params,
+        plan.saltelli_base().is_some(),
+    )?;
     let mut s = Streamed {
         columns: Columns::new(dir, params.len())?,
         diverged: 0,
         passes: 0,
         worst: Worst { rows: Vec::new() },
     };
+    // plants.parquet is encoded and compressed on a thread of its own, a few batches of
+    // rows behind.
+    let (tx, rx) = std::sync::mpsc::sync_channel::<ParquetRows>(PARQUET_QUEUE);
+    let (streamed, written) = std::thread::scope(|scope| {
+        let writer = scope.spawn(move || write_parquet(parquet, rx, plan));
+        let mut out = Sinks { csv, parquet: tx };
+        let streamed = stream_inputs(&mut s, &mut out, inputs, &header, plan, range);
+        drop(out.parquet);
+        let streamed = streamed.and_then(|()| out.csv.flush().map_err(io(&plants_path)));
+        (
+            streamed,
+            writer.join().expect("the Parquet writer does not panic"),
+        )
+    });
+    // A failed Parquet writer stops the stream (its channel closes): report its error.
+    written?;
+    streamed?;
+    s.columns.finish()?;
+    Ok(s)
+}
+
+/// Batches of rows in flight to the Parquet writer.
+const PARQUET_QUEUE: usize = 4;
+/// Rows of a shard's `plants.csv` per batch to the Parquet writer.
+const PARQUET_BATCH: usize = 4096;
+
+/// Rows on their way to `plants.parquet`.
+enum ParquetRows {
+    /// A chunk's `.bin` and its plants.
+    Chunk(Vec<u8>, Range<usize>),
+    /// Parsed rows of a shard.
+    Rows(Vec<Row>),
+}
+
+/// The Parquet writer's thread: the rows in order into `w`, then the footer.
+fn write_parquet(
+    mut w: PlantsParquet,
+    rx: std::sync::mpsc::Receiver<ParquetRows>,
+    plan: &CampaignPlan,
+) -> Result<(), CampaignError> {
+    let n_params = plan.dims();
+    let cols = n_params + MetricColumn::COUNT;
+    for batch in rx {
+        match batch {
+            ParquetRows::Chunk(bytes, plants) => {
+                let chunk = Chunk::parse(&bytes, plants.len(), cols)
+                    .expect("a chunk checked by the stream");
+                for (r, plant) in plants.enumerate() {
+                    w.push(
+                        plant,
+                        plan.design(plant),
+                        |c| chunk.value(c, r),
+                        chunk.diverged(r),
+                        chunk.t_diverged(r),
+                        chunk.pass(r),
+                    )?;
+                }
+            }
+            ParquetRows::Rows(rows) => {
+                for row in rows {
+                    w.push(
+                        row.plant,
+                        row.design.clone(),
+                        |c| match c.checked_sub(n_params) {
+                            None => row.params[c],
+                            Some(m) => row.metrics[m],
+                        },
+                        row.diverged,
+                        row.t_diverged,
+                        row.pass,
+                    )?;
+                }
+            }
+        }
+    }
+    w.finish()
+}
+
+/// The stream's loop over the inputs (see [`stream`]).
+fn stream_inputs(
+    s: &mut Streamed,
+    out: &mut Sinks,
+    inputs: &[Input],
+    header: &str,
+    plan: &CampaignPlan,
+    range: &Range<usize>,
+) -> Result<(), CampaignError> {
     let mut expected = range.start;
     for input in inputs {
         match input {
-            Input::Rows(path) => {
-                stream_rows(&mut s, &mut out, path, &header, plan, range, &mut expected)?
-            }
+            Input::Rows(path) => stream_rows(s, out, path, header, plan, range, &mut expected)?,
             Input::Chunk {
                 rows,
                 numbers,
@@ -127,7 +209,7 @@ pub fn stream(
                         plants.end
                     )));
                 }
-                stream_chunk(&mut s, &mut out, rows, numbers, plants, plan)?;
+                stream_chunk(s, out, rows, numbers, plants, plan)?;
                 expected = plants.end;
             }
         }
@@ -138,16 +220,23 @@ pub fn stream(
             range.end
         )));
     }
-    out.csv.flush().map_err(io(&plants_path))?;
-    out.parquet.finish()?;
-    s.columns.finish()?;
-    Ok(s)
+    Ok(())
 }
 
-/// Where the rows go: `plants.csv` (as text) and `plants.parquet`.
+/// Where the rows go: `plants.csv` (as text) and the thread writing `plants.parquet`.
 struct Sinks {
     csv: BufWriter<std::fs::File>,
-    parquet: PlantsParquet,
+    parquet: std::sync::mpsc::SyncSender<ParquetRows>,
+}
+
+impl Sinks {
+    /// Hands rows to the Parquet writer; `Err(())` when it has stopped (its error is the
+    /// one [`stream`] reports).
+    fn parquet(&self, rows: ParquetRows) -> Result<(), CampaignError> {
+        self.parquet
+            .send(rows)
+            .map_err(|_| CampaignError::Mismatch("the plants.parquet writer stopped".into()))
+    }
 }
 
 /// One chunk of this run: rows copied, numbers appended column by column.
@@ -182,14 +271,6 @@ fn stream_chunk(
     for (r, plant) in plants.clone().enumerate() {
         let diverged = chunk.diverged(r);
         let pass = chunk.pass(r);
-        out.parquet.push(
-            plant,
-            plan.design(plant),
-            |c| chunk.value(c, r),
-            diverged,
-            chunk.t_diverged(r),
-            pass,
-        )?;
         s.diverged += diverged as usize;
         s.passes += (pass == Some(true)) as usize;
         let key = Key {
@@ -207,7 +288,7 @@ fn stream_chunk(
             design: None,
         });
     }
-    Ok(())
+    out.parquet(ParquetRows::Chunk(bytes, plants.clone()))
 }
 
 /// A shard's `plants.csv`: header and every row checked (a `saltelli` row's `design` and
@@ -227,6 +308,7 @@ fn stream_rows(
     let f = std::fs::File::open(path).map_err(io(path))?;
     let mut lines = BufReader::with_capacity(1 << 18, f).lines();
     check_header(&mut lines, path, header)?;
+    let mut batch = Vec::with_capacity(PARQUET_BATCH);
     for (ln, line) in lines.enumerate() {
         let line = line.map_err(io(path))?;
         if line.is_empty() {
@@ -243,17 +325,6 @@ fn stream_rows(
             .write_all(line.as_bytes())
             .and_then(|_| out.csv.write_all(b"\n"))
             .map_err(io(path))?;
-        out.parquet.push(
-            row.plant,
-            row.design.clone(),
-            |c| match c.checked_sub(n_params) {
-                None => row.params[c],
-                Some(m) => row.metrics[m],
-            },
-            row.diverged,
-            row.t_diverged,
-            row.pass,
-        )?;
         s.columns.push(
             row.params
                 .iter()
@@ -268,8 +339,12 @@ fn stream_rows(
             score: score(|c| row.metrics[c], spec),
         };
         s.worst.offer(key, || row.clone());
+        batch.push(row);
+        if batch.len() == PARQUET_BATCH {
+            out.parquet(ParquetRows::Rows(std::mem::take(&mut batch)))?;
+        }
     }
-    Ok(())
+    out.parquet(ParquetRows::Rows(batch))
 }
 
 fn check_header(
@@ -378,6 +453,12 @@ impl super::analysis::ColumnSource for Columns {
     fn param(&self, p: usize) -> Result<Vec<f64>, CampaignError> {
         Columns::param(self, p)
     }
+    fn param_prefix(&self, p: usize, rows: usize) -> Result<Vec<f64>, CampaignError> {
+        self.load_prefix(p, rows)
+    }
+    fn metric_prefix(&self, c: MetricColumn, rows: usize) -> Result<Vec<f64>, CampaignError> {
+        self.load_prefix(self.params + c.index(), rows)
+    }
     fn metric(&self, c: MetricColumn) -> Result<Vec<f64>, CampaignError> {
         Columns::metric(self, c)
     }
@@ -424,19 +505,67 @@ impl Columns {
         Ok(())
     }
     fn load(&self, i: usize) -> Result<Vec<f64>, CampaignError> {
+        self.load_prefix(i, usize::MAX)
+    }
+    /// The first `rows` values of column `i` (all when it has fewer), read straight into
+    /// memory of their own size.
+    fn load_prefix(&self, i: usize, rows: usize) -> Result<Vec<f64>, CampaignError> {
         let p = self.dir.join(format!("{i}.f64"));
-        let mut bytes = Vec::new();
-        std::fs::File::open(&p)
-            .and_then(|mut f| f.read_to_end(&mut bytes))
+        let mut f = std::fs::File::open(&p).map_err(io(&p))?;
+        let len = (f.metadata().map_err(io(&p))?.len() / 8) as usize;
+        let mut v = vec![0.0f64; len.min(rows)];
+        f.read_exact(bytemuck::cast_slice_mut(&mut v))
             .map_err(io(&p))?;
-        Ok(bytes
-            .chunks_exact(8)
-            .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
-            .collect())
+        // The file is little endian (a no-op on little-endian machines).
+        for x in &mut v {
+            *x = f64::from_bits(u64::from_le(x.to_bits()));
+        }
+        Ok(v)
+    }
+    /// Every `stride`th value of column `i` from the first (`load(i)` stepped by
+    /// `stride`), read through a small buffer rather than the whole column.
+    fn load_strided(&self, i: usize, stride: usize) -> Result<Vec<f64>, CampaignError> {
+        let p = self.dir.join(format!("{i}.f64"));
+        let f = std::fs::File::open(&p).map_err(io(&p))?;
+        let len = f.metadata().map_err(io(&p))?.len() as usize / 8;
+        let stride = stride.max(1);
+        let mut out = Vec::with_capacity(len.div_ceil(stride));
+        let mut r = BufReader::with_capacity(1 << 16, f);
+        let mut block = vec![0u8; 8 * stride.min(1 << 13)];
+        let mut at = 0;
+        while at < len {
+            // The values at..at + take, of which the first is kept.
+            let take = stride.min(len - at);
+            let mut left = take;
+            let mut first = true;
+            while left > 0 {
+                let now = left.min(block.len() / 8);
+                r.read_exact(&mut block[..8 * now]).map_err(io(&p))?;
+                if first {
+                    out.push(f64::from_le_bytes(block[..8].try_into().expect("8 bytes")));
+                    first = false;
+                }
+                left -= now;
+            }
+            at += take;
+        }
+        Ok(out)
     }
     /// Sampled parameter `p` (in the order of the campaign's columns).
     pub fn param(&self, p: usize) -> Result<Vec<f64>, CampaignError> {
         self.load(p)
+    }
+    /// Every `stride`th value of sampled parameter `p`, from the first.
+    pub fn param_strided(&self, p: usize, stride: usize) -> Result<Vec<f64>, CampaignError> {
+        self.load_strided(p, stride)
+    }
+    /// Every `stride`th value of metric column `c`, from the first.
+    pub fn metric_strided(
+        &self,
+        c: MetricColumn,
+        stride: usize,
+    ) -> Result<Vec<f64>, CampaignError> {
+        self.load_strided(self.params + c.index(), stride)
     }
     /// Metric column `c`.
     pub fn metric(&self, c: MetricColumn) -> Result<Vec<f64>, CampaignError> {

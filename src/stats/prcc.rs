@@ -17,6 +17,7 @@
 
 use super::sensitivity::average_ranks;
 use super::summary::Z_95;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// The PRCC of one metric with one parameter.
@@ -96,7 +97,7 @@ struct MaskRanks {
 impl MaskRanks {
     fn new(params: &[(&str, &[f64])], mask: Vec<bool>) -> MaskRanks {
         let z: Vec<(usize, Vec<f64>)> = params
-            .iter()
+            .par_iter()
             .enumerate()
             .filter_map(|(p, (_, x))| {
                 let xm: Vec<f64> = x
@@ -109,12 +110,51 @@ impl MaskRanks {
             })
             .collect();
         let n = mask.iter().filter(|&&k| k).count() as f64;
-        let corr = z
-            .iter()
-            .map(|(_, a)| z.iter().map(|(_, b)| dot(a, b) / n).collect())
+        // Symmetric (x·y and y·x are the same sums bit for bit): the upper triangle, a row
+        // of dot products per task, then mirrored.
+        let cols: Vec<&[f64]> = z.iter().map(|(_, v)| v.as_slice()).collect();
+        let upper: Vec<Vec<f64>> = (0..cols.len())
+            .into_par_iter()
+            .map(|i| dots(cols[i], &cols[i..]))
             .collect();
+        let q = cols.len();
+        let mut corr = vec![vec![0.0; q]; q];
+        for (i, row) in upper.iter().enumerate() {
+            for (k, d) in row.iter().enumerate() {
+                corr[i][i + k] = d / n;
+                corr[i + k][i] = d / n;
+            }
+        }
         MaskRanks { mask, z, corr }
     }
+}
+
+/// `a`·`b` for every `b` of `bs`, each summed in order exactly as
+/// `a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>()` (a sequential sum from −0), several
+/// sums advanced together.
+fn dots(a: &[f64], bs: &[&[f64]]) -> Vec<f64> {
+    const AT_ONCE: usize = 4;
+    let mut out = Vec::with_capacity(bs.len());
+    for group in bs.chunks(AT_ONCE) {
+        let mut acc = [-0.0f64; AT_ONCE];
+        match group {
+            [b0, b1, b2, b3] => {
+                for (k, x) in a.iter().enumerate() {
+                    acc[0] += x * b0[k];
+                    acc[1] += x * b1[k];
+                    acc[2] += x * b2[k];
+                    acc[3] += x * b3[k];
+                }
+            }
+            _ => {
+                for (g, b) in group.iter().enumerate() {
+                    acc[g] = a.iter().zip(b.iter()).map(|(x, y)| x * y).sum::<f64>();
+                }
+            }
+        }
+        out.extend_from_slice(&acc[..group.len()]);
+    }
+    out
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -128,54 +168,159 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// # Panics
 /// If the columns differ in length.
 pub fn prcc(params: &[(&str, &[f64])], metrics: &[(&str, &[f64])]) -> Vec<PartialRank> {
-    let mut cache: Vec<MaskRanks> = Vec::new();
-    let mut out = Vec::new();
-    for (m, y) in metrics {
-        assert!(
-            params.iter().all(|(_, x)| x.len() == y.len()),
-            "prcc: columns differ in length"
-        );
-        let mask: Vec<bool> = y.iter().map(|v| v.is_finite()).collect();
-        let ym: Vec<f64> = y.iter().copied().filter(|v| v.is_finite()).collect();
-        let Some(zy) = z_ranks(&ym) else { continue };
-        let slot = match cache.iter().position(|c| c.mask == mask) {
-            Some(i) => i,
-            None => {
-                cache.push(MaskRanks::new(params, mask));
-                cache.len() - 1
-            }
-        };
-        let mr = &cache[slot];
-        let (n, q) = (ym.len(), mr.z.len());
-        if q == 0 || n <= q + 2 {
-            continue;
+    let mut p = Prcc::new(params);
+    p.metrics(metrics)
+}
+
+/// [`prcc()`] of one set of parameter columns with metrics given a few at a time: the
+/// parameters' ranks over a row mask are computed once and kept for the next metrics
+/// (usually every metric has the same finite rows). Work within a call runs on the rayon
+/// pool; the result is that of [`prcc()`] on all the metrics at once, bit for bit.
+pub struct Prcc<'a> {
+    params: &'a [(&'a str, &'a [f64])],
+    cache: Vec<MaskRanks>,
+}
+
+impl<'a> Prcc<'a> {
+    /// For these parameter columns (all of one length).
+    pub fn new(params: &'a [(&'a str, &'a [f64])]) -> Prcc<'a> {
+        Prcc {
+            params,
+            cache: Vec::new(),
         }
-        let mut r = mr.corr.clone();
-        let cross: Vec<f64> = mr.z.iter().map(|(_, z)| dot(z, &zy) / n as f64).collect();
-        for (row, c) in r.iter_mut().zip(&cross) {
-            row.push(*c);
-        }
-        r.push(cross.iter().copied().chain([1.0]).collect());
-        let Some(p) = invert(r) else { continue };
-        let mut group: Vec<PartialRank> =
-            mr.z.iter()
-                .enumerate()
-                .map(|(j, (pi, _))| PartialRank {
-                    metric: (*m).to_string(),
-                    parameter: params[*pi].0.to_string(),
-                    prcc: (-p[j][q] / (p[j][j] * p[q][q]).sqrt()).clamp(-1.0, 1.0),
-                })
-                .collect();
-        group.sort_by(|a, b| b.prcc.abs().total_cmp(&a.prcc.abs()));
-        out.extend(group);
     }
-    out
+
+    /// The PRCC of the metrics `metrics` (as [`prcc()`] gives them).
+    ///
+    /// # Panics
+    /// If the columns differ in length.
+    pub fn metrics(&mut self, metrics: &[(&str, &[f64])]) -> Vec<PartialRank> {
+        let params = self.params;
+        for (_, y) in metrics {
+            assert!(
+                params.iter().all(|(_, x)| x.len() == y.len()),
+                "prcc: columns differ in length"
+            );
+        }
+        // Each metric's finite rows and standardised ranks.
+        let ranked: Vec<Option<(Vec<bool>, Vec<f64>, usize)>> = metrics
+            .par_iter()
+            .map(|(_, y)| {
+                let mask: Vec<bool> = y.iter().map(|v| v.is_finite()).collect();
+                let ym: Vec<f64> = y.iter().copied().filter(|v| v.is_finite()).collect();
+                z_ranks(&ym).map(|zy| (mask, zy, ym.len()))
+            })
+            .collect();
+        let mut slots = Vec::with_capacity(metrics.len());
+        for r in &ranked {
+            slots.push(r.as_ref().map(|(mask, _, _)| {
+                match self.cache.iter().position(|c| c.mask == *mask) {
+                    Some(i) => i,
+                    None => {
+                        self.cache.push(MaskRanks::new(params, mask.clone()));
+                        self.cache.len() - 1
+                    }
+                }
+            }));
+        }
+        let cache = &self.cache;
+        let groups: Vec<Vec<PartialRank>> = metrics
+            .par_iter()
+            .zip(ranked.par_iter().zip(slots.par_iter()))
+            .map(|((m, _), (r, slot))| match (r, slot) {
+                (Some((_, zy, n)), Some(slot)) => one_metric(params, &cache[*slot], m, zy, *n),
+                _ => Vec::new(),
+            })
+            .collect();
+        groups.into_iter().flatten().collect()
+    }
+}
+
+/// The PRCC of one metric (standardised ranks `zy` over `n` finite rows) given the
+/// parameters' ranks over its rows.
+fn one_metric(
+    params: &[(&str, &[f64])],
+    mr: &MaskRanks,
+    m: &str,
+    zy: &[f64],
+    n: usize,
+) -> Vec<PartialRank> {
+    let q = mr.z.len();
+    if q == 0 || n <= q + 2 {
+        return Vec::new();
+    }
+    let mut r = mr.corr.clone();
+    let cross: Vec<f64> = mr.z.iter().map(|(_, z)| dot(z, zy) / n as f64).collect();
+    for (row, c) in r.iter_mut().zip(&cross) {
+        row.push(*c);
+    }
+    r.push(cross.iter().copied().chain([1.0]).collect());
+    let Some(p) = invert(r) else {
+        return Vec::new();
+    };
+    let mut group: Vec<PartialRank> =
+        mr.z.iter()
+            .enumerate()
+            .map(|(j, (pi, _))| PartialRank {
+                metric: m.to_string(),
+                parameter: params[*pi].0.to_string(),
+                prcc: (-p[j][q] / (p[j][j] * p[q][q]).sqrt()).clamp(-1.0, 1.0),
+            })
+            .collect();
+    group.sort_by(|a, b| b.prcc.abs().total_cmp(&a.prcc.abs()));
+    group
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::stats::hash::unit;
+
+    #[test]
+    fn several_dots_at_once_are_the_sequential_sums_bit_for_bit() {
+        let a: Vec<f64> = (0..1001).map(|k| unit(9, k, 0) - 0.5).collect();
+        let mut bs: Vec<Vec<f64>> = (1..8)
+            .map(|c| (0..1001).map(|k| unit(9, k, c) * 3.0).collect())
+            .collect();
+        bs.push(vec![-0.0; 1001]);
+        let refs: Vec<&[f64]> = bs.iter().map(Vec::as_slice).collect();
+        let got = dots(&a, &refs);
+        for (b, d) in bs.iter().zip(&got) {
+            assert_eq!(d.to_bits(), dot(&a, b).to_bits(), "{d} vs {}", dot(&a, b));
+        }
+        let pos: Vec<f64> = vec![1.0; 1001];
+        let zeros: Vec<&[f64]> = vec![&bs[7]; 4];
+        for d in dots(&pos, &zeros) {
+            assert_eq!(
+                d.to_bits(),
+                dot(&pos, &bs[7]).to_bits(),
+                "a sum of −0 products"
+            );
+        }
+    }
+
+    #[test]
+    fn metrics_a_few_at_a_time_give_the_result_of_all_at_once() {
+        let n = 600;
+        let col = |c: u64| (0..n).map(|k| unit(5, k, c)).collect::<Vec<f64>>();
+        let (x0, x1, x2) = (col(0), col(1), col(2));
+        let y1: Vec<f64> = (0..n as usize)
+            .map(|k| x0[k] - 2.0 * x1[k] + 0.1 * x2[k])
+            .collect();
+        let mut y2 = y1.clone();
+        y2[17] = f64::NAN;
+        let y3: Vec<f64> = (0..n as usize).map(|k| x2[k] * x2[k] - x0[k]).collect();
+        let params: [(&str, &[f64]); 3] = [("x0", &x0), ("x1", &x1), ("x2", &x2)];
+        let metrics: [(&str, &[f64]); 3] = [("y1", &y1), ("y2", &y2), ("y3", &y3)];
+        let all = prcc(&params, &metrics);
+        let mut p = Prcc::new(&params);
+        let mut one_by_one = Vec::new();
+        for m in &metrics {
+            one_by_one.extend(p.metrics(std::slice::from_ref(m)));
+        }
+        assert_eq!(all, one_by_one);
+        assert_eq!(all.len(), 9, "{all:?}");
+    }
 
     #[test]
     fn two_parameters_by_hand() {

@@ -40,24 +40,58 @@ pub fn spearman(x: &[f64], y: &[f64]) -> Option<f64> {
 }
 
 /// Ranks 1..=n, ties sharing the mean of their ranks.
+///
+/// One unstable sort of (order key, position) pairs: ties in [`f64::total_cmp`] are broken
+/// by position, which is the order a stable index sort gives, so the ranks are those of a
+/// stable sort bit for bit (even for NaNs, whose equal bits do not compare equal).
 pub fn average_ranks(v: &[f64]) -> Vec<f64> {
-    let mut idx: Vec<usize> = (0..v.len()).collect();
-    idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
-    let mut ranks = vec![0.0; v.len()];
-    let mut i = 0;
-    while i < idx.len() {
-        let mut j = i + 1;
-        while j < idx.len() && v[idx[j]] == v[idx[i]] {
-            j += 1;
-        }
-        // Positions i..j (0-based) hold ranks i+1..=j; their mean is (i + 1 + j) / 2.
-        let r = (i + 1 + j) as f64 / 2.0;
-        for &k in &idx[i..j] {
-            ranks[k] = r;
-        }
-        i = j;
+    let (order, sorted) = split_sorted(sort_keys(v, false));
+    ranks_from_order(&order, &sorted)
+}
+
+/// The integer whose order is [`f64::total_cmp`]'s (an involution on the bits).
+pub fn order_key(x: f64) -> i64 {
+    let b = x.to_bits() as i64;
+    b ^ (((b >> 63) as u64) >> 1) as i64
+}
+
+/// The value of an [`order_key`].
+pub fn from_key(k: i64) -> f64 {
+    f64::from_bits((k ^ (((k >> 63) as u64) >> 1) as i64) as u64)
+}
+
+/// The values `xs` sorted once, as (order key, position) pairs in ascending
+/// [`f64::total_cmp`] order, equal values by position (the order of a stable sort); on
+/// every thread of the rayon pool when `parallel` (the same result). 16 bytes per value;
+/// `xs` may be dropped afterwards: [`split_sorted`] gives the values back.
+///
+/// # Panics
+/// With 2³² values or more (positions are `u32`).
+pub fn sort_keys(xs: &[f64], parallel: bool) -> Vec<(i64, u32)> {
+    assert!(
+        u32::try_from(xs.len()).is_ok(),
+        "sort_keys: too many values"
+    );
+    let mut keyed: Vec<(i64, u32)> = xs
+        .iter()
+        .enumerate()
+        .map(|(i, &x)| (order_key(x), i as u32))
+        .collect();
+    if parallel {
+        use rayon::slice::ParallelSliceMut;
+        keyed.par_sort_unstable();
+    } else {
+        keyed.sort_unstable();
     }
-    ranks
+    keyed
+}
+
+/// The positions in ascending order and the ascending values of [`sort_keys`]' result.
+pub fn split_sorted(keyed: Vec<(i64, u32)>) -> (Vec<u32>, Vec<f64>) {
+    let sorted = keyed.iter().map(|&(k, _)| from_key(k)).collect();
+    let order = keyed.iter().map(|&(_, i)| i).collect();
+    drop(keyed); // (not collected in place: that could keep its 16 bytes per value)
+    (order, sorted)
 }
 
 /// The ranks of [`average_ranks`] from an ordering of the values: `order` lists the
@@ -106,6 +140,38 @@ impl Moments {
             self.sxy += dx * dy;
             self.sxx += dx * dx;
             self.syy += dy * dy;
+        }
+    }
+
+    /// [`Moments::add`] of `x` with each of `ys` (about the means `mys`) into `ms`, several
+    /// sums advanced together: the same operations in the same order for each pair, so the
+    /// same bits.
+    ///
+    /// # Panics
+    /// If `ms`, `ys` and `mys` differ in length.
+    pub fn add_many(ms: &mut [Moments], x: &[f64], ys: &[Vec<f64>], mx: f64, mys: &[f64]) {
+        assert!(
+            ms.len() == ys.len() && ys.len() == mys.len(),
+            "add_many: lengths differ"
+        );
+        let mut k = 0;
+        while k + 4 <= ms.len() {
+            let (y, my) = (&ys[k..k + 4], &mys[k..k + 4]);
+            let mut m: [Moments; 4] = [ms[k], ms[k + 1], ms[k + 2], ms[k + 3]];
+            for (r, a) in x.iter().enumerate() {
+                let dx = a - mx;
+                for j in 0..4 {
+                    let dy = y[j][r] - my[j];
+                    m[j].sxy += dx * dy;
+                    m[j].sxx += dx * dx;
+                    m[j].syy += dy * dy;
+                }
+            }
+            ms[k..k + 4].copy_from_slice(&m);
+            k += 4;
+        }
+        for j in k..ms.len() {
+            ms[j].add(x, &ys[j], mx, mys[j]);
         }
     }
 
@@ -208,6 +274,92 @@ pub fn most_influential(ranked: &[Sensitivity]) -> Vec<&Sensitivity> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The ranks by a stable index sort (the reference [`average_ranks`] must equal).
+    fn stable_ranks(v: &[f64]) -> Vec<f64> {
+        let mut idx: Vec<usize> = (0..v.len()).collect();
+        idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
+        let mut ranks = vec![0.0; v.len()];
+        let mut i = 0;
+        while i < idx.len() {
+            let mut j = i + 1;
+            while j < idx.len() && v[idx[j]] == v[idx[i]] {
+                j += 1;
+            }
+            let r = (i + 1 + j) as f64 / 2.0;
+            for &k in &idx[i..j] {
+                ranks[k] = r;
+            }
+            i = j;
+        }
+        ranks
+    }
+
+    #[test]
+    fn key_sort_ranks_are_the_stable_sorts_bit_for_bit() {
+        let mut v: Vec<f64> = (0..5000u64)
+            .map(|i| ((i * 7919) % 613) as f64 * 0.25 - 40.0)
+            .collect();
+        v.extend([
+            0.0,
+            -0.0,
+            f64::NAN,
+            -f64::NAN,
+            f64::NAN,
+            f64::INFINITY,
+            -0.0,
+        ]);
+        v.extend([
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            1e300,
+        ]);
+        let want = stable_ranks(&v);
+        let got = average_ranks(&v);
+        let bits = |r: &[f64]| r.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&got), bits(&want));
+        let (po, ps) = split_sorted(sort_keys(&v, true));
+        let (so, ss) = split_sorted(sort_keys(&v, false));
+        assert_eq!(po, so, "parallel and serial key sorts differ");
+        assert_eq!(bits(&ps), bits(&ss));
+    }
+
+    #[test]
+    fn several_moments_at_once_are_those_one_by_one_bit_for_bit() {
+        let x: Vec<f64> = (0..777).map(|i| ((i * 31) % 97) as f64 * 0.3).collect();
+        let ys: Vec<Vec<f64>> = (1..8)
+            .map(|c| (0..777).map(|i| ((i * c * 17) % 89) as f64 / 7.0).collect())
+            .collect();
+        let mys: Vec<f64> = ys.iter().map(|y| mean(y)).collect();
+        let mx = mean(&x);
+        let mut many = vec![Moments::default(); ys.len()];
+        Moments::add_many(
+            &mut many,
+            &x[..400],
+            &ys.iter().map(|y| y[..400].to_vec()).collect::<Vec<_>>(),
+            mx,
+            &mys,
+        );
+        Moments::add_many(
+            &mut many,
+            &x[400..],
+            &ys.iter().map(|y| y[400..].to_vec()).collect::<Vec<_>>(),
+            mx,
+            &mys,
+        );
+        for (j, y) in ys.iter().enumerate() {
+            let mut one = Moments::default();
+            one.add(&x, y, mx, mys[j]);
+            let bits = |m: &Moments| [m.sxy.to_bits(), m.sxx.to_bits(), m.syy.to_bits()];
+            assert_eq!(
+                bits(&many[j]),
+                bits(&one),
+                "metric {j}: {:?} vs {one:?}",
+                many[j]
+            );
+        }
+    }
 
     #[test]
     fn ranks_with_ties() {
