@@ -144,8 +144,8 @@ pub fn correlations(
     let both = pass
         .as_deref()
         .is_some_and(|p| p.iter().any(|&x| x) && p.iter().any(|&x| !x));
-    let (prcc, prcc_pass, prcc_plants) =
-        prcc_all(cols, &names, n, pass.as_deref().filter(|_| both))?;
+    let (prcc, prcc_pass) = prcc_all(cols, &names, n, pass.as_deref().filter(|_| both))?;
+    let prcc_plants = n.min(PRCC_MAX_PLANTS);
     Ok(Correlations {
         pass,
         prcc,
@@ -281,7 +281,7 @@ fn prcc_all(
     names: &[String],
     n: usize,
     pass: Option<&[bool]>,
-) -> Result<(Vec<PartialRank>, Option<Vec<PartialRank>>, usize), CampaignError> {
+) -> Result<(Vec<PartialRank>, Option<Vec<PartialRank>>), CampaignError> {
     let rows = n.min(PRCC_MAX_PLANTS);
     let xs: Vec<Vec<f64>> = (0..names.len())
         .map(|p| cols.param_prefix(p, rows))
@@ -294,19 +294,21 @@ fn prcc_all(
     let mut ranker = Prcc::new(&px);
     let mut out = Vec::new();
     let all: Vec<MetricColumn> = MetricColumn::all().collect();
-    for group in all.chunks(super::ranking::columns_at_once(rows)) {
+    // One metric at a time at a million plants (the parameters' ranks are held meanwhile).
+    for group in all.chunks(super::ranking::columns_at_once(n)) {
         let ys: Vec<(String, Vec<f64>)> = group
             .iter()
             .map(|&col| Ok((col.to_string(), cols.metric_prefix(col, rows)?)))
             .collect::<Result<_, CampaignError>>()?;
         let my: Vec<(&str, &[f64])> = ys.iter().map(|(m, y)| (m.as_str(), y.as_slice())).collect();
         out.extend(ranker.metrics(&my));
+        crate::report::output::fsops::release_freed_memory();
     }
     let with_pass = pass.map(|p| {
         let y: Vec<f64> = p[..rows].iter().map(|&b| f64::from(u8::from(b))).collect();
         ranker.metrics(&[("pass", &y)])
     });
-    Ok((out, with_pass, rows))
+    Ok((out, with_pass))
 }
 
 /// A figure of the report, re-encoded small first ([`crate::report::pngopt`]).

@@ -172,6 +172,9 @@ pub fn prcc(params: &[(&str, &[f64])], metrics: &[(&str, &[f64])]) -> Vec<Partia
     p.metrics(metrics)
 }
 
+/// A metric's finite rows, its standardised ranks over them and their count.
+type MetricRanks = (Vec<bool>, Vec<f64>, usize);
+
 /// [`prcc()`] of one set of parameter columns with metrics given a few at a time: the
 /// parameters' ranks over a row mask are computed once and kept for the next metrics
 /// (usually every metric has the same finite rows). Work within a call runs on the rayon
@@ -203,7 +206,7 @@ impl<'a> Prcc<'a> {
             );
         }
         // Each metric's finite rows and standardised ranks.
-        let ranked: Vec<Option<(Vec<bool>, Vec<f64>, usize)>> = metrics
+        let ranked: Vec<Option<MetricRanks>> = metrics
             .par_iter()
             .map(|(_, y)| {
                 let mask: Vec<bool> = y.iter().map(|v| v.is_finite()).collect();
