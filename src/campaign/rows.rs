@@ -1,7 +1,7 @@
 //! Stage 1 of the aggregation: the rows of a campaign read once, in plant order, into the
-//! staged `plants.csv`, `plants.parquet` ([`super::parquetfile`], row group by row group)
-//! and one binary file per numeric column, while divergences, passes and the worst plants
-//! are counted.
+//! staged `plants.csv`, `plants.parquet` ([`super::parquetfile`], row group by row group,
+//! encoded on a thread of its own a few chunks behind) and one binary file per numeric
+//! column, while divergences, passes and the worst plants are counted.
 //!
 //! Two kinds of input: a run's own chunks ([`Input::Chunk`]: the rows are copied into
 //! `plants.csv` as they are and the numbers come from the chunk's binary file, with no text
@@ -230,8 +230,8 @@ struct Sinks {
 }
 
 impl Sinks {
-    /// Hands rows to the Parquet writer; `Err(())` when it has stopped (its error is the
-    /// one [`stream`] reports).
+    /// Hands rows to the Parquet writer; an error when it has stopped (its own error is
+    /// the one [`stream`] reports).
     fn parquet(&self, rows: ParquetRows) -> Result<(), CampaignError> {
         self.parquet
             .send(rows)
