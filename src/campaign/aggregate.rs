@@ -74,7 +74,9 @@ pub fn aggregate(
         let sensitivity = ranking::rank_parameters(cols, &params, &ranks)?;
         Ok((metrics, histograms, tails, sensitivity))
     };
-    let correlations = || super::analysis::correlations(cols, c, &range);
+    // One metric at a time at a million plants (the parameters' ranks are held meanwhile).
+    let correlations =
+        || super::analysis::correlations(cols, c, &range, ranking::columns_at_once(n));
     let beside = ranking::BYTES_PER_PLANT * ranking::columns_at_once(n)
         + super::analysis::correlation_bytes_per_plant(params.len());
     let (stats, corr) = if beside.saturating_mul(n) <= ranking::AGGREGATE_MEMORY {

@@ -132,11 +132,13 @@ pub fn correlation_bytes_per_plant(params: usize) -> usize {
     8 * (2 * params + 3)
 }
 
-/// The pass indicator and the PRCC of the rows of plants `range`.
+/// The pass indicator and the PRCC of the rows of plants `range`, the metric columns
+/// loaded `metrics_at_once` at a time.
 pub fn correlations(
     cols: &dyn ColumnSource,
     c: &Campaign,
     range: &Range<usize>,
+    metrics_at_once: usize,
 ) -> Result<Correlations, CampaignError> {
     let names = c.plan.columns();
     let n = range.len();
@@ -144,7 +146,13 @@ pub fn correlations(
     let both = pass
         .as_deref()
         .is_some_and(|p| p.iter().any(|&x| x) && p.iter().any(|&x| !x));
-    let (prcc, prcc_pass) = prcc_all(cols, &names, n, pass.as_deref().filter(|_| both))?;
+    let (prcc, prcc_pass) = prcc_all(
+        cols,
+        &names,
+        n,
+        metrics_at_once,
+        pass.as_deref().filter(|_| both),
+    )?;
     let prcc_plants = n.min(PRCC_MAX_PLANTS);
     Ok(Correlations {
         pass,
@@ -274,12 +282,13 @@ fn prefix(v: Vec<f64>, rows: usize) -> Vec<f64> {
 /// PRCC of every parameter with every metric column over the first [`PRCC_MAX_PLANTS`],
 /// and with the pass indicator when `pass` is given (passing and failing plants both
 /// present: the scatter-plot matrix's choice, [`influential`]). The parameters' ranks are
-/// computed once for all of them ([`Prcc`]); the metric columns are loaded as many at a
-/// time as [`ranking::columns_at_once`] allows.
+/// computed once for all of them ([`Prcc`]); the metric columns are loaded `at_once` at a
+/// time.
 fn prcc_all(
     cols: &dyn ColumnSource,
     names: &[String],
     n: usize,
+    at_once: usize,
     pass: Option<&[bool]>,
 ) -> Result<(Vec<PartialRank>, Option<Vec<PartialRank>>), CampaignError> {
     let rows = n.min(PRCC_MAX_PLANTS);
@@ -294,8 +303,7 @@ fn prcc_all(
     let mut ranker = Prcc::new(&px);
     let mut out = Vec::new();
     let all: Vec<MetricColumn> = MetricColumn::all().collect();
-    // One metric at a time at a million plants (the parameters' ranks are held meanwhile).
-    for group in all.chunks(super::ranking::columns_at_once(n)) {
+    for group in all.chunks(at_once.max(1)) {
         let ys: Vec<(String, Vec<f64>)> = group
             .iter()
             .map(|&col| Ok((col.to_string(), cols.metric_prefix(col, rows)?)))
