@@ -21,11 +21,14 @@ pub const DEFAULT_STEPS: usize = 5000;
 /// [`cpu_vulkan_steps`].
 pub const CPU_VULKAN_PLANT_STEPS: usize = 1 << 20;
 /// Bounds of [`cpu_vulkan_steps`].
-pub const CPU_VULKAN_STEPS: std::ops::RangeInclusive<usize> = 24..=1024;
+/// The lower bound keeps a row's fixed costs small at 10⁵ plants: packing, uploading and
+/// reading back 10⁵ plants takes about 0.7 s on lavapipe, a third of a 24-step row
+/// (1.22·10⁶ plant-steps/s at 24 steps, 1.70·10⁶ at 200, idle, 2026-12-15).
+pub const CPU_VULKAN_STEPS: std::ops::RangeInclusive<usize> = 200..=1024;
 
 /// Default steps per plant of a GPU row of `plants` plants on a CPU Vulkan device:
 /// [`CPU_VULKAN_PLANT_STEPS`] / `plants` within [`CPU_VULKAN_STEPS`] (10³ plants: 1024
-/// steps, 10⁴: 104, 10⁵: 24).
+/// steps, 10⁴ and 10⁵: 200).
 pub fn cpu_vulkan_steps(plants: usize) -> usize {
     (CPU_VULKAN_PLANT_STEPS / plants.max(1))
         .clamp(*CPU_VULKAN_STEPS.start(), *CPU_VULKAN_STEPS.end())
@@ -141,11 +144,11 @@ mod tests {
 
     #[test]
     fn cpu_vulkan_rows_integrate_about_the_plant_step_budget() {
-        for (plants, want) in [(1_000, 1024), (10_000, 104), (100_000, 24), (1, 1024)] {
+        for (plants, want) in [(1_000, 1024), (10_000, 200), (100_000, 200), (1, 1024)] {
             assert_eq!(cpu_vulkan_steps(plants), want, "steps for {plants} plants");
         }
         // Inside the bounds, a row integrates the budget to within one step per plant.
-        for plants in [1_100, 10_000, 40_000] {
+        for plants in [1_100, 2_000, 5_000] {
             let ps = plants * cpu_vulkan_steps(plants);
             assert!(
                 ps <= CPU_VULKAN_PLANT_STEPS && ps + plants > CPU_VULKAN_PLANT_STEPS,

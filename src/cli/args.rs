@@ -163,7 +163,7 @@ pub struct BenchArgs {
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Steps per plant (default 5000; on a CPU Vulkan device such as lavapipe, about 10⁶
-    /// plant-steps per row: 1024 steps for 10³ plants, 104 for 10⁴, 24 for 10⁵).
+    /// plant-steps per row, at least 200 steps: 1024 steps for 10³ plants, 200 for 10⁴ and 10⁵).
     #[arg(long)]
     pub steps: Option<usize>,
     /// Plant counts to measure (comma separated; default: 8 per core on the CPU; 10³, 10⁴,
