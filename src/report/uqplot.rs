@@ -519,7 +519,12 @@ fn matrix_cell(area: &Area<'_>, plot: &MatrixPlot<'_>, i: usize, j: usize) -> Dr
             } else {
                 String::new()
             },
-            String::new(),
+            // The row's name at the left edge, as in the other rows (the axis counts plants).
+            if j == 0 {
+                label(&plot.names[i])
+            } else {
+                String::new()
+            },
         )?;
         for (counts, color) in [(cf, RED), (cp, GREEN)] {
             c.draw_series(
