@@ -321,13 +321,15 @@ mod tests {
         (w, at, same as f64 / n as f64)
     }
 
-    #[test]
-    fn exp_within_one_ulp() {
-        let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+    /// What every exp kernel must give: within 1 ulp of the standard library over random
+    /// arguments (`samples` from each range, seeded by `seed`) and in gradual underflow,
+    /// and the exact special values.
+    fn assert_exp_kernel(name: &str, f: fn(f64) -> f64, seed: u64, samples: usize) {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
         for (lo, hi) in [(-745.0, 709.7), (-1.0, 1.0), (-40.0, 0.0), (-1e-8, 1e-8)] {
-            let (w, at, same) = worst(exp::<f64>, f64::exp, 400_000, &mut || rng.gen_range(lo..hi));
-            eprintln!("exp on [{lo}, {hi}]: worst {w} ulp at {at:e}, {same:.4} identical");
-            assert!(w <= 1, "exp({at:e}): {w} ulp from the standard library");
+            let (w, at, same) = worst(f, f64::exp, samples, &mut || rng.gen_range(lo..hi));
+            eprintln!("{name} on [{lo}, {hi}]: worst {w} ulp at {at:e}, {same:.4} identical");
+            assert!(w <= 1, "{name}({at:e}): {w} ulp from the standard library");
         }
         for (x, want) in [
             (0.0, 1.0),
@@ -338,46 +340,29 @@ mod tests {
             (-746.0, 0.0),
             (-1e300, 0.0),
         ] {
-            assert_eq!(exp::<f64>(x), want, "exp({x})");
+            assert_eq!(f(x), want, "{name}({x})");
         }
-        assert!(exp::<f64>(f64::NAN).is_nan());
-        assert!(ulps(exp::<f64>(1.0), std::f64::consts::E) <= 1);
+        assert!(f(f64::NAN).is_nan(), "{name}(NaN)");
         // Gradual underflow: subnormal results agree with the standard library.
-        for x in [-708.5, -710.0, -720.3, -744.0, -745.1] {
-            assert!(ulps(exp::<f64>(x), f64::exp(x)) <= 1, "exp({x})");
+        for x in [-708.5, -710.0, -720.3, -744.0, -745.1, 709.78] {
+            let (a, b) = (f(x), f64::exp(x));
+            assert!(
+                ulps(a, b) <= 1,
+                "{name}({x}) = {a:e}, standard library {b:e}"
+            );
         }
+    }
+
+    #[test]
+    fn exp_within_one_ulp() {
+        assert_exp_kernel("exp", exp::<f64>, 1, 400_000);
+        assert!(ulps(exp::<f64>(1.0), std::f64::consts::E) <= 1);
         assert_eq!(exp::<f64>(709.78), f64::exp(709.78));
     }
 
     #[test]
     fn exp_fma_within_one_ulp() {
-        let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
-        for (lo, hi) in [(-745.0, 709.7), (-1.0, 1.0), (-40.0, 0.0), (-1e-8, 1e-8)] {
-            let (w, at, same) = worst(exp_fma::<f64>, f64::exp, 200_000, &mut || {
-                rng.gen_range(lo..hi)
-            });
-            eprintln!("exp_fma on [{lo}, {hi}]: worst {w} ulp at {at:e}, {same:.4} identical");
-            assert!(w <= 1, "exp_fma({at:e}): {w} ulp from the standard library");
-        }
-        for (x, want) in [
-            (0.0, 1.0),
-            (-0.0, 1.0),
-            (f64::INFINITY, f64::INFINITY),
-            (f64::NEG_INFINITY, 0.0),
-            (709.8, f64::INFINITY),
-            (-746.0, 0.0),
-            (-1e300, 0.0),
-        ] {
-            assert_eq!(exp_fma::<f64>(x), want, "exp_fma({x})");
-        }
-        assert!(exp_fma::<f64>(f64::NAN).is_nan());
-        for x in [-708.5, -710.0, -720.3, -744.0, -745.1, 709.78] {
-            let (a, b) = (exp_fma::<f64>(x), f64::exp(x));
-            assert!(
-                ulps(a, b) <= 1,
-                "exp_fma({x}) = {a:e}, standard library {b:e}"
-            );
-        }
+        assert_exp_kernel("exp_fma", exp_fma::<f64>, 3, 200_000);
     }
 
     #[test]

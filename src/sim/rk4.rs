@@ -48,19 +48,18 @@ pub fn stage_sum<T: Real>(acc: T, a: T, b: T, k: T) -> T {
 /// The weights (a, b) of [`stage_sum`] at stages 1..4.
 pub const STAGE_SUM_WEIGHTS: [(f64, f64); 4] = [(0.0, 1.0), (1.0, 2.0), (1.0, 2.0), (1.0, 1.0)];
 
-/// Work arrays of one RK4 step over `N` states.
+/// Work arrays of one RK4 step over `N` states: [`Rk4InPlace`]'s and the stage sum `acc`,
+/// so that the caller's `k1` is left intact.
 pub struct Rk4Scratch<T, const N: usize> {
-    k: [T; N],
     acc: [T; N],
-    xs: [T; N],
+    stages: Rk4InPlace<T, N>,
 }
 
 impl<T: Real, const N: usize> Default for Rk4Scratch<T, N> {
     fn default() -> Self {
         Self {
-            k: [T::zero(); N],
             acc: [T::zero(); N],
-            xs: [T::zero(); N],
+            stages: Rk4InPlace::default(),
         }
     }
 }
@@ -76,34 +75,14 @@ impl<T: Real, const N: usize> Rk4Scratch<T, N> {
         x: &mut [T; N],
         k1: &[T; N],
     ) {
-        let half = T::c(0.5) * h;
-        let sixth = h / T::c(6.0);
-        for j in 0..N {
-            self.acc[j] = k1[j];
-            self.xs[j] = stage_input(x[j], half, k1[j]);
-        }
-        f(t + half, &self.xs, &mut self.k);
-        for j in 0..N {
-            self.acc[j] = accumulate(self.acc[j], self.k[j]);
-            self.xs[j] = stage_input(x[j], half, self.k[j]);
-        }
-        f(t + half, &self.xs, &mut self.k);
-        for j in 0..N {
-            self.acc[j] = accumulate(self.acc[j], self.k[j]);
-            self.xs[j] = stage_input(x[j], h, self.k[j]);
-        }
-        f(t + h, &self.xs, &mut self.k);
-        for j in 0..N {
-            x[j] = combine(x[j], sixth, self.acc[j], self.k[j]);
-        }
+        self.acc = *k1;
+        self.stages.step(f, t, h, x, &mut self.acc);
     }
 }
 
-/// The work arrays of [`Rk4Scratch::step`] without `acc`: [`Rk4InPlace::step`] accumulates in
-/// the caller's `k1`, which it consumes. The arithmetic is that of [`Rk4Scratch::step`],
-/// operation for operation (acc = k1 is a copy there), so both give bit-identical states;
-/// one array less to stream through the cache matters when each state entry is a vector of
-/// plants (`crate::sim::lanes`).
+/// The work arrays of one RK4 step that accumulates the stages in the caller's `k1`, which it
+/// consumes ([`Rk4Scratch`] is this with a copy of `k1`); one array less to stream through
+/// the cache matters when each state entry is a vector of plants (`crate::sim::lanes`).
 pub struct Rk4InPlace<T, const N: usize> {
     k: [T; N],
     xs: [T; N],
