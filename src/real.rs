@@ -104,12 +104,24 @@ pub trait Real:
 /// always inlined. (The standard one may stay an outlined call inside a
 /// `#[target_feature]` function, and then runs without that function's instruction set.)
 #[inline(always)]
-pub fn array<T: Real, const N: usize>(mut f: impl FnMut(usize) -> T) -> [T; N] {
-    let mut a = [T::zero(); N];
-    for (i, v) in a.iter_mut().enumerate() {
-        *v = f(i);
+pub fn array<T: Real, const N: usize>(f: impl FnMut(usize) -> T) -> [T; N] {
+    array_of(f)
+}
+
+/// [`array`] for any `Copy` element (a struct of numbers, say). The array is not set to
+/// zero first: for a vector of plants an array of `N` structs is kilobytes, and the
+/// compiler does not remove the dead `memset` (it was ≈ 7 % of the lane loop).
+#[inline(always)]
+pub fn array_of<U: Copy, const N: usize>(mut f: impl FnMut(usize) -> U) -> [U; N] {
+    let mut a = std::mem::MaybeUninit::<[U; N]>::uninit();
+    let p = a.as_mut_ptr().cast::<U>();
+    for i in 0..N {
+        // SAFETY: i < N, so the write stays inside the array. `U: Copy` has no drop, so a
+        // panic in `f` leaves nothing to drop in the partly written array.
+        unsafe { p.add(i).write(f(i)) };
     }
-    a
+    // SAFETY: the loop wrote all N elements.
+    unsafe { a.assume_init() }
 }
 
 /// One plant's floating-point scalar: `f32` or `f64`, with what the run loop needs

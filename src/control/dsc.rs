@@ -92,6 +92,72 @@ impl<T: Copy> Surfaces<T> {
     }
 }
 
+/// Where [`ControllerCoeffs::networks_into`] delivers each network's adaptation law: a
+/// derivative array (`&mut [T; STATE_LEN]`, what [`ControllerCoeffs::networks`] uses), or
+/// a callback that receives each weight's derivative as soon as it is computed
+/// ([`PutWeights`], what the lane path's RK4 folds into its stages).
+pub trait WeightSink<T: Real> {
+    /// Runs the network of `N` inputs whose weights `w` start at state index `ow`: returns
+    /// its output and delivers Ẇ = λ (Θ s − σ W) for each of its weights.
+    #[allow(clippy::too_many_arguments)]
+    fn network<const N: usize>(
+        &mut self,
+        ow: usize,
+        w: &[T],
+        mu: &[T],
+        x: &[T; N],
+        s: T,
+        lambda: T,
+        sigma: T,
+    ) -> T;
+}
+
+impl<T: Real> WeightSink<T> for &mut [T; STATE_LEN] {
+    #[inline(always)]
+    fn network<const N: usize>(
+        &mut self,
+        ow: usize,
+        w: &[T],
+        mu: &[T],
+        x: &[T; N],
+        s: T,
+        lambda: T,
+        sigma: T,
+    ) -> T {
+        let dw = &mut self[ow..ow + w.len()];
+        srwnn::output_adapt::<T, N>(w, mu, x, s, lambda, sigma, dw)
+    }
+}
+
+/// A [`WeightSink`] that calls `put(j, ẋ_j)` with each weight's state index j.
+pub struct PutWeights<F>(pub F);
+
+impl<T: Real, F: FnMut(usize, T)> WeightSink<T> for PutWeights<F> {
+    #[inline(always)]
+    fn network<const N: usize>(
+        &mut self,
+        ow: usize,
+        w: &[T],
+        mu: &[T],
+        x: &[T; N],
+        s: T,
+        lambda: T,
+        sigma: T,
+    ) -> T {
+        let put = &mut self.0;
+        srwnn::output_adapt_with::<T, N>(
+            w,
+            mu,
+            x,
+            s,
+            lambda,
+            sigma,
+            #[inline(always)]
+            |j, v| put(ow + j, v),
+        )
+    }
+}
+
 /// The outputs of the nine networks.
 #[derive(Clone, Copy, Debug)]
 pub struct NetOuts<T> {
@@ -332,6 +398,19 @@ impl<T: Real> ControllerCoeffs<T> {
         sf: &Surfaces<T>,
         dx: &mut [T; STATE_LEN],
     ) -> NetOuts<T> {
+        self.networks_into(x, mu, sf, dx)
+    }
+
+    /// The nine networks: their outputs, and their adaptation laws delivered to `out`
+    /// (every index of `OFF_WR..OFF_GHAT` once).
+    #[inline(always)]
+    pub fn networks_into(
+        &self,
+        x: &[T; STATE_LEN],
+        mu: &[T; MEM_LEN],
+        sf: &Surfaces<T>,
+        mut sink: impl WeightSink<T>,
+    ) -> NetOuts<T> {
         let xr = inputs_r(x);
         let xa = inputs_a(x);
         let xe = inputs_e(x);
@@ -342,38 +421,38 @@ impl<T: Real> ControllerCoeffs<T> {
         };
         for i in 0..3 {
             let ow = OFF_WR + i * NR_W;
-            out.xi_r[i] = srwnn::output_adapt::<T, NR_IN>(
+            out.xi_r[i] = sink.network::<NR_IN>(
+                ow,
                 &x[ow..ow + NR_W],
                 &mu[MEM_R + i * NR_IN..MEM_R + (i + 1) * NR_IN],
                 &xr,
                 sf.s1[i],
                 self.gamma[0][i],
                 self.sigma[0],
-                &mut dx[ow..ow + NR_W],
             );
         }
         for i in 0..3 {
             let ow = OFF_WA + i * NA_W;
-            out.xi_a[i] = srwnn::output_adapt::<T, NA_IN>(
+            out.xi_a[i] = sink.network::<NA_IN>(
+                ow,
                 &x[ow..ow + NA_W],
                 &mu[MEM_A + i * NA_IN..MEM_A + (i + 1) * NA_IN],
                 &xa,
                 sf.s3[i],
                 self.gamma[1][i],
                 self.sigma[1],
-                &mut dx[ow..ow + NA_W],
             );
         }
         for i in 0..3 {
             let ow = OFF_WE + i * NE_W;
-            out.xi_e[i] = srwnn::output_adapt::<T, NE_IN>(
+            out.xi_e[i] = sink.network::<NE_IN>(
+                ow,
                 &x[ow..ow + NE_W],
                 &mu[MEM_E + i * NE_IN..MEM_E + (i + 1) * NE_IN],
                 &xe,
                 sf.s4[i],
                 self.gamma[2][i],
                 self.sigma[2],
-                &mut dx[ow..ow + NE_W],
             );
         }
         out

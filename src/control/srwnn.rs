@@ -136,26 +136,39 @@ pub fn output<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N]) -> T {
 /// Output of one network and Θ = ∂y/∂W, written into `theta` (length 4N+1).
 #[inline(always)]
 pub fn output_theta<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N], theta: &mut [T]) -> T {
-    // A loop rather than `std::array::from_fn`, which may stay an out-of-line call compiled
-    // for the baseline instruction set inside a SIMD-compiled lane loop.
-    let zero = T::zero();
-    let mut f = [SlotFwd {
-        z: zero,
-        inv_d: zero,
-        phi: zero,
-        dphi: zero,
-        ax: zero,
-    }; N];
-    for (k, fk) in f.iter_mut().enumerate() {
-        *fk = slot_forward(
-            x[k],
-            mu[k],
-            w[w_a(N, k)],
-            w[w_m(N, k)],
-            w[w_d(N, k)],
-            w[w_theta(N, k)],
-        );
-    }
+    output_theta_with::<T, N>(
+        w,
+        mu,
+        x,
+        #[inline(always)]
+        |j, v| theta[j] = v,
+    )
+}
+
+/// Output of one network, handing each entry of Θ = ∂y/∂W to `put(j, Θ_j)` (j the weight's
+/// offset in the network's block, each j in 0..4N+1 once) instead of storing it.
+#[inline(always)]
+pub fn output_theta_with<T: Real, const N: usize>(
+    w: &[T],
+    mu: &[T],
+    x: &[T; N],
+    mut put: impl FnMut(usize, T),
+) -> T {
+    // `array_of` rather than `std::array::from_fn`, which may stay an out-of-line call
+    // compiled for the baseline instruction set inside a SIMD-compiled lane loop.
+    let f: [SlotFwd<T>; N] = crate::real::array_of(
+        #[inline(always)]
+        |k| {
+            slot_forward(
+                x[k],
+                mu[k],
+                w[w_a(N, k)],
+                w[w_m(N, k)],
+                w[w_d(N, k)],
+                w[w_theta(N, k)],
+            )
+        },
+    );
     let phi: [T; N] = crate::real::array(
         #[inline(always)]
         |k| f[k].phi,
@@ -171,13 +184,13 @@ pub fn output_theta<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N], thet
     for k in (0..N).rev() {
         let p = prefix[k] * suffix;
         let [ta, tm, td, tt] = slot_theta(x[k], mu[k], &f[k], p, wout);
-        theta[w_a(N, k)] = ta;
-        theta[w_m(N, k)] = tm;
-        theta[w_d(N, k)] = td;
-        theta[w_theta(N, k)] = tt;
+        put(w_a(N, k), ta);
+        put(w_m(N, k), tm);
+        put(w_d(N, k), td);
+        put(w_theta(N, k), tt);
         suffix *= phi[k];
     }
-    theta[w_out(N)] = big_phi;
+    put(w_out(N), big_phi);
     y
 }
 
@@ -199,10 +212,42 @@ pub fn output_adapt<T: Real, const N: usize>(
         #[inline(always)]
         || {
             let y = output_theta::<T, N>(w, mu, x, dw);
+            // A loop of its own, which the compiler vectorises for one plant.
             for (d, &wj) in dw.iter_mut().zip(w.iter()) {
                 *d = adapt(*d, s, lambda, sigma, wj);
             }
             y
+        },
+    )
+}
+
+/// [`output_adapt`], handing each Ẇ_j to `put(j, Ẇ_j)` (j the weight's offset in the
+/// network's block, each once) as soon as it is known: the lane path's RK4 folds it into
+/// the stage sums there, instead of storing a derivative and reading it back. The same
+/// values as [`output_adapt`] (which keeps the adaptation in a loop of its own: for one
+/// plant that loop is vectorised across the weights).
+#[inline(always)]
+pub fn output_adapt_with<T: Real, const N: usize>(
+    w: &[T],
+    mu: &[T],
+    x: &[T; N],
+    s: T,
+    lambda: T,
+    sigma: T,
+    mut put: impl FnMut(usize, T),
+) -> T {
+    T::scope(
+        "srwnn_output_adapt",
+        N,
+        #[inline(always)]
+        || {
+            output_theta_with::<T, N>(
+                w,
+                mu,
+                x,
+                #[inline(always)]
+                |j, theta| put(j, adapt(theta, s, lambda, sigma, w[j])),
+            )
         },
     )
 }

@@ -2,7 +2,7 @@
 //! as one ODE over the 360-float state, with the SRWNN memories held as parameters.
 
 use crate::control::dsc::{
-    inputs_a, inputs_e, inputs_r, ControlOut, ControllerCoeffs, NetOuts, Surfaces,
+    inputs_a, inputs_e, inputs_r, ControlOut, ControllerCoeffs, NetOuts, PutWeights, Surfaces,
 };
 use crate::control::srwnn;
 use crate::layout::*;
@@ -11,6 +11,11 @@ use crate::model::params::RunParams;
 use crate::model::plant::PlantCoeffs;
 use crate::model::signals::{disturbance_at, DistSample, DisturbanceWindow, RefSample, Reference};
 use crate::real::Real;
+use crate::sim::rk4::FoldedRhs;
+
+/// The state indices of the network weights: what [`ClosedLoop::rhs_with`] hands to its
+/// `put` rather than writing into `dx`. Every other index is a plant, filter or ĝ state.
+pub const WEIGHTS: std::ops::Range<usize> = OFF_WR..OFF_GHAT;
 
 /// One closed loop (controller + plant + signals) in precision `T`.
 #[derive(Clone, Debug)]
@@ -149,6 +154,26 @@ impl<T: Real> ClosedLoop<T> {
         self.rhs_post(&pre, x, &xi, dx)
     }
 
+    /// [`ClosedLoop::rhs`], handing the derivative of every network weight (the indices
+    /// [`WEIGHTS`]) to `put(j, ẋ_j)` as soon as it is computed, and writing the others into
+    /// `dx` (whose entries in [`WEIGHTS`] it leaves untouched). The same arithmetic as
+    /// [`ClosedLoop::rhs`], value for value.
+    #[inline(always)]
+    pub fn rhs_with(
+        &self,
+        t: T,
+        x: &[T; STATE_LEN],
+        mu: &[T; MEM_LEN],
+        dx: &mut [T; STATE_LEN],
+        put: impl FnMut(usize, T),
+    ) -> RhsOut<T> {
+        let pre = self.rhs_pre(t, x);
+        let xi = self
+            .ctrl
+            .networks_into(x, mu, &pre.surfaces, PutWeights(put));
+        self.rhs_post(&pre, x, &xi, dx)
+    }
+
     /// The part of [`ClosedLoop::rhs`] before the networks: the signals at `t`, the
     /// trigonometric functions of q and the surfaces (none depends on a network weight).
     #[inline(always)]
@@ -222,10 +247,92 @@ impl<T: Real> ClosedLoop<T> {
     }
 }
 
+/// A closed loop with its memories μ held over a step: the right-hand side
+/// [`crate::sim::rk4::Rk4Folded`] integrates, the network weights ([`WEIGHTS`]) folded.
+pub struct HeldMemory<'a, T> {
+    /// The closed loop.
+    pub cl: &'a ClosedLoop<T>,
+    /// Its memories.
+    pub mu: &'a [T; MEM_LEN],
+}
+
+impl<T: Real> FoldedRhs<T, STATE_LEN> for HeldMemory<'_, T> {
+    type Out = RhsOut<T>;
+
+    #[inline(always)]
+    fn folded(&self) -> std::ops::Range<usize> {
+        WEIGHTS
+    }
+
+    #[inline(always)]
+    fn eval(
+        &self,
+        t: T,
+        x: &[T; STATE_LEN],
+        dx: &mut [T; STATE_LEN],
+        put: impl FnMut(usize, T),
+    ) -> RhsOut<T> {
+        self.cl.rhs_with(t, x, self.mu, dx, put)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::scenario::{load_str, PAPER_TOML};
+
+    /// `rhs_with` is `rhs` value for value, hands every index of `WEIGHTS` to `put` once
+    /// and leaves those entries of `dx` alone.
+    #[test]
+    fn rhs_with_folds_exactly_the_weights() {
+        let p = load_str(PAPER_TOML, "paper", &[]).unwrap().run;
+        let cl = ClosedLoop::<f64>::new(&p);
+        let (mut x, mut mu) = cl.initial_state();
+        // Away from the initial weights, so that no derivative is trivially zero.
+        for (j, v) in x.iter_mut().enumerate() {
+            *v += 0.01 * ((j as f64) * 0.37).sin();
+        }
+        for (j, m) in mu.iter_mut().enumerate() {
+            *m = 0.1 * ((j as f64) * 0.53).cos();
+        }
+        let mut want = [0.0; STATE_LEN];
+        let out = cl.rhs(0.013, &x, &mu, &mut want);
+        const UNTOUCHED: f64 = 12345.0;
+        let mut dx = [UNTOUCHED; STATE_LEN];
+        let mut put_count = [0usize; STATE_LEN];
+        let mut got = [f64::NAN; STATE_LEN];
+        let out2 = cl.rhs_with(0.013, &x, &mu, &mut dx, |j, v| {
+            put_count[j] += 1;
+            got[j] = v;
+        });
+        for j in 0..STATE_LEN {
+            if WEIGHTS.contains(&j) {
+                assert_eq!(
+                    put_count[j], 1,
+                    "weight {j} handed to put {} times",
+                    put_count[j]
+                );
+                assert_eq!(dx[j], UNTOUCHED, "rhs_with wrote weight {j} into dx");
+                assert_eq!(
+                    got[j].to_bits(),
+                    want[j].to_bits(),
+                    "weight {j}: {} vs rhs {}",
+                    got[j],
+                    want[j]
+                );
+            } else {
+                assert_eq!(put_count[j], 0, "state {j} is not a weight but went to put");
+                assert_eq!(
+                    dx[j].to_bits(),
+                    want[j].to_bits(),
+                    "state {j}: {} vs rhs {}",
+                    dx[j],
+                    want[j]
+                );
+            }
+        }
+        assert_eq!(format!("{out:?}"), format!("{out2:?}"));
+    }
 
     #[test]
     fn coefficients_round_trip() {

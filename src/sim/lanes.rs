@@ -16,9 +16,9 @@
 //! state (the initial state of the last plant it held) so that its values never take the
 //! slow paths of the kernels.
 
-use super::closed_loop::ClosedLoop;
+use super::closed_loop::{ClosedLoop, HeldMemory};
 use super::metrics::{MetricsAcc, DIVERGENCE_BOUND};
-use super::rk4::Rk4InPlace;
+use super::rk4::Rk4Folded;
 use super::run::RunOutput;
 use crate::layout::*;
 use crate::model::params::RunParams;
@@ -80,8 +80,8 @@ struct Pack<L> {
     n: L,
     x: [L; STATE_LEN],
     mu: [L; MEM_LEN],
-    k1: [L; STATE_LEN],
-    scratch: Rk4InPlace<L, STATE_LEN>,
+    /// The RK4 step under way: its first stage is the sample's right-hand side.
+    rk: Rk4Folded<L, STATE_LEN>,
     /// The initial state of every lane's plant (valid after [`Dispatch::initial`]).
     x0: [L; STATE_LEN],
     mu0: [L; MEM_LEN],
@@ -98,7 +98,11 @@ struct Sampled<L> {
 #[inline(always)]
 fn top<L: Lanes>(pk: &mut Pack<L>) -> Sampled<L> {
     let t = pk.n * pk.h;
-    let out = pk.cl.rhs(t, &pk.x, &pk.mu, &mut pk.k1);
+    let f = HeldMemory {
+        cl: &pk.cl,
+        mu: &pk.mu,
+    };
+    let out = pk.rk.first(&f, t, pk.h, &pk.x);
     Sampled {
         e: std::array::from_fn(|i| pk.x[OFF_Q + i] - out.reference.q[i]),
         u: out.ctrl.u,
@@ -106,19 +110,20 @@ fn top<L: Lanes>(pk: &mut Pack<L>) -> Sampled<L> {
     }
 }
 
-/// One RK4 step from t = n·dt, the memory update, n ← n + 1, and the divergence test. A
-/// macro rather than a function so that the RK4 stages' closure is defined inside each
-/// `#[target_feature]` function and compiled for its instruction set (a closure inherits
-/// the target features of the function it is written in, not of the one it is inlined into).
+/// One RK4 step from t = n·dt (stages 2 to 4: [`top`] evaluated the first), the memory
+/// update, n ← n + 1, and the divergence test. A macro rather than a function so that any
+/// closure in it is defined inside each `#[target_feature]` function and compiled for its
+/// instruction set (a closure inherits the target features of the function it is written
+/// in, not of the one it is inlined into; the RK4 stages' closures are `#[inline(always)]`).
 macro_rules! advance {
     ($pk:expr) => {{
         let pk = $pk;
         let t = pk.n * pk.h;
-        let (cl, mu) = (&pk.cl, &pk.mu);
-        let mut f = |ts: L, xs: &[L; STATE_LEN], dxs: &mut [L; STATE_LEN]| {
-            cl.rhs(ts, xs, mu, dxs);
+        let f = HeldMemory {
+            cl: &pk.cl,
+            mu: &pk.mu,
         };
-        pk.scratch.step(&mut f, t, pk.h, &mut pk.x, &mut pk.k1);
+        pk.rk.rest(&f, t, pk.h, &mut pk.x);
         pk.cl.update_memory(&pk.x, &mut pk.mu);
         pk.n += L::one();
         L::insane(
@@ -269,8 +274,7 @@ impl<L: Lanes> Pack<L> {
             n: L::zero(),
             x: [L::zero(); STATE_LEN],
             mu: [L::zero(); MEM_LEN],
-            k1: [L::zero(); STATE_LEN],
-            scratch: Rk4InPlace::default(),
+            rk: Rk4Folded::default(),
             x0: [L::zero(); STATE_LEN],
             mu0: [L::zero(); MEM_LEN],
         })

@@ -131,6 +131,134 @@ impl<T: Real, const N: usize> Rk4InPlace<T, N> {
     }
 }
 
+/// A right-hand side that hands the derivatives of some indices ([`FoldedRhs::folded`]) to a
+/// callback as soon as it computes each, and writes the others into `dx`, for
+/// [`Rk4Folded`].
+pub trait FoldedRhs<T, const N: usize> {
+    /// What an evaluation returns besides the derivative.
+    type Out;
+    /// The indices handed to `put` (each once per evaluation); `dx` holds the others.
+    fn folded(&self) -> std::ops::Range<usize>;
+    /// Evaluates f(t, x): `put(j, ẋ_j)` for j in [`FoldedRhs::folded`], `dx[j] = ẋ_j` for
+    /// the rest.
+    fn eval(&self, t: T, x: &[T; N], dx: &mut [T; N], put: impl FnMut(usize, T)) -> Self::Out;
+}
+
+/// RK4 over a right-hand side that folds most of its derivative into the stage arithmetic
+/// as it computes it ([`FoldedRhs`]): each derivative value becomes the stage sum's and the
+/// next stage input's entry at once, instead of being stored in a derivative array and
+/// read back by a separate pass. With a vector of plants in each entry the state is
+/// several times the L1 cache, and those passes were a third of the lane path's time; here
+/// their loads and stores interleave with the right-hand side's arithmetic.
+///
+/// The arithmetic is [`Rk4InPlace`]'s, operation for operation: the same results bit for
+/// bit (`tests`).
+pub struct Rk4Folded<T, const N: usize> {
+    /// The stage sum k1 + 2k2 + 2k3 so far.
+    acc: [T; N],
+    /// Stage inputs, alternately written and read (stages 2 and 4 read `xa`, stage 3 `xb`).
+    xa: [T; N],
+    xb: [T; N],
+    /// The derivative's entries outside [`FoldedRhs::folded`].
+    k: [T; N],
+}
+
+impl<T: Real, const N: usize> Default for Rk4Folded<T, N> {
+    fn default() -> Self {
+        Self {
+            acc: [T::zero(); N],
+            xa: [T::zero(); N],
+            xb: [T::zero(); N],
+            k: [T::zero(); N],
+        }
+    }
+}
+
+/// The indices of 0..N outside `r`.
+#[inline(always)]
+fn outside<const N: usize>(r: &std::ops::Range<usize>) -> impl Iterator<Item = usize> {
+    (0..r.start).chain(r.end..N)
+}
+
+impl<T: Real, const N: usize> Rk4Folded<T, N> {
+    /// The first stage of a step of `h` from (t, x): k1 = f(t, x), folded into the stage sum
+    /// and the second stage's input. Returns the evaluation's by-product (the sample at t).
+    /// [`Rk4Folded::rest`] completes the step; calling this again before it starts over.
+    #[inline(always)]
+    pub fn first<F: FoldedRhs<T, N>>(&mut self, f: &F, t: T, h: T, x: &[T; N]) -> F::Out {
+        let half = T::c(0.5) * h;
+        let (acc, xa) = (&mut self.acc, &mut self.xa);
+        let out = f.eval(
+            t,
+            x,
+            &mut self.k,
+            #[inline(always)]
+            |j, v| {
+                acc[j] = v;
+                xa[j] = stage_input(x[j], half, v);
+            },
+        );
+        for j in outside::<N>(&f.folded()) {
+            self.acc[j] = self.k[j];
+            self.xa[j] = stage_input(x[j], half, self.k[j]);
+        }
+        out
+    }
+
+    /// Stages 2 to 4 of the step [`Rk4Folded::first`] began: `x` becomes x(t + h).
+    #[inline(always)]
+    pub fn rest<F: FoldedRhs<T, N>>(&mut self, f: &F, t: T, h: T, x: &mut [T; N]) {
+        let half = T::c(0.5) * h;
+        let sixth = h / T::c(6.0);
+        let folded = f.folded();
+        {
+            let (acc, xb, x) = (&mut self.acc, &mut self.xb, &*x);
+            f.eval(
+                t + half,
+                &self.xa,
+                &mut self.k,
+                #[inline(always)]
+                |j, v| {
+                    acc[j] = accumulate(acc[j], v);
+                    xb[j] = stage_input(x[j], half, v);
+                },
+            );
+            for j in outside::<N>(&folded) {
+                acc[j] = accumulate(acc[j], self.k[j]);
+                xb[j] = stage_input(x[j], half, self.k[j]);
+            }
+        }
+        {
+            let (acc, xa, x) = (&mut self.acc, &mut self.xa, &*x);
+            f.eval(
+                t + half,
+                &self.xb,
+                &mut self.k,
+                #[inline(always)]
+                |j, v| {
+                    acc[j] = accumulate(acc[j], v);
+                    xa[j] = stage_input(x[j], h, v);
+                },
+            );
+            for j in outside::<N>(&folded) {
+                acc[j] = accumulate(acc[j], self.k[j]);
+                xa[j] = stage_input(x[j], h, self.k[j]);
+            }
+        }
+        let acc = &self.acc;
+        f.eval(
+            t + h,
+            &self.xa,
+            &mut self.k,
+            #[inline(always)]
+            |j, v| x[j] = combine(x[j], sixth, acc[j], v),
+        );
+        for j in outside::<N>(&folded) {
+            x[j] = combine(x[j], sixth, acc[j], self.k[j]);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -174,6 +302,51 @@ mod tests {
             step_with_stage_sum(t, h, &mut b);
             assert_eq!(a, b, "step {n}");
         }
+    }
+
+    /// [`f`] with its middle component handed to `put`.
+    struct Folded;
+    impl<T: Real> FoldedRhs<T, 3> for Folded {
+        type Out = T;
+        fn folded(&self) -> std::ops::Range<usize> {
+            1..2
+        }
+        fn eval(&self, t: T, x: &[T; 3], dx: &mut [T; 3], mut put: impl FnMut(usize, T)) -> T {
+            let mut full = [T::zero(); 3];
+            f(t, x, &mut full);
+            dx[0] = full[0];
+            dx[2] = full[2];
+            put(1, full[1]);
+            full[0]
+        }
+    }
+
+    fn compare_folded<T: Real + PartialEq + std::fmt::Debug>() {
+        let mut a = [T::c(0.7), T::c(-1.3), T::c(2.1)];
+        let mut b = a;
+        let mut plain = Rk4InPlace::<T, 3>::default();
+        let mut folded = Rk4Folded::<T, 3>::default();
+        let h = T::c(1e-2);
+        for n in 0..200 {
+            let t = T::c(n as f64) * h;
+            let mut k1 = [T::zero(); 3];
+            f(t, &a, &mut k1);
+            plain.step(&mut |t, x, dx| f(t, x, dx), t, h, &mut a, &mut k1);
+            let out = folded.first(&Folded, t, h, &b);
+            assert_eq!(out, {
+                let mut d = [T::zero(); 3];
+                f(t, &b, &mut d);
+                d[0]
+            });
+            folded.rest(&Folded, t, h, &mut b);
+            assert_eq!(a, b, "step {n}: Rk4InPlace {a:?}, Rk4Folded {b:?}");
+        }
+    }
+
+    #[test]
+    fn folded_stages_are_bit_identical_to_the_step() {
+        compare_folded::<f32>();
+        compare_folded::<f64>();
     }
 
     #[test]
