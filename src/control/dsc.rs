@@ -527,7 +527,10 @@ impl<T: Real> ControllerCoeffs<T> {
     }
 
     /// Sets the filters of `x` to their inputs at t = 0, in order v1f, v2f, v3f
-    /// (closed-loop.md §3), and returns the virtual controls.
+    /// (closed-loop.md §3), and returns the virtual controls. Always inlined, so that the
+    /// lane path's initial states are computed with its instruction set (an outlined copy
+    /// runs baseline x86-64 code, where each fused multiply-add of `exp` is a library call).
+    #[inline(always)]
     pub fn init_filters(
         &self,
         tr: &ArmTrig<T>,

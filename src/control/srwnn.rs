@@ -261,6 +261,7 @@ pub fn update_memory<T: Real, const N: usize>(w: &[T], mu: &mut [T], x: &[T; N])
 }
 
 /// Initial weights of closed-loop.md §4: a = 0, m = 0, d = 1, θ = 0, w = 0.
+#[inline(always)]
 pub fn init_weights<T: Real>(n: usize, w: &mut [T]) {
     for (j, v) in w.iter_mut().enumerate().take(4 * n + 1) {
         *v = if (2 * n..3 * n).contains(&j) {

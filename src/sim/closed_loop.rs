@@ -123,7 +123,9 @@ impl<T: Real> ClosedLoop<T> {
     }
 
     /// The state at t = 0: plant at rest at zero, initial weights, ĝ(0), μ = 0, and the
-    /// filters started at their inputs.
+    /// filters started at their inputs. Always inlined: see
+    /// [`ControllerCoeffs::init_filters`].
+    #[inline(always)]
     pub fn initial_state(&self) -> ([T; STATE_LEN], [T; MEM_LEN]) {
         let mut x = [T::zero(); STATE_LEN];
         let mu = [T::zero(); MEM_LEN];
