@@ -119,34 +119,102 @@ pub fn write_row_with_design(
     m: &RunMetrics,
     pass: Option<bool>,
 ) {
-    let _ = write!(s, "{plant}");
+    s.push_str(itoa::Buffer::new().format(plant));
     if let Some((tag, base)) = design {
         let _ = write!(s, ",{tag},{base}");
     }
-    for v in params {
-        let _ = write!(s, ",{v:?}");
+    for &v in params {
+        s.push(',');
+        push_f64(s, v);
     }
     for v in column_values(m) {
-        if m.diverged {
-            s.push(',');
-        } else {
-            let _ = write!(s, ",{v:?}");
+        s.push(',');
+        if !m.diverged {
+            push_f64(s, v);
         }
     }
-    let _ = write!(s, ",{}", m.diverged);
-    match m.t_diverged {
-        Some(t) => {
-            let _ = write!(s, ",{t:?}");
-        }
-        None => s.push(','),
+    s.push_str(if m.diverged { ",true" } else { ",false" });
+    s.push(',');
+    if let Some(t) = m.t_diverged {
+        push_f64(s, t);
     }
-    match pass {
-        Some(p) => {
-            let _ = write!(s, ",{p}");
-        }
-        None => s.push(','),
+    s.push_str(match pass {
+        Some(true) => ",true\n",
+        Some(false) => ",false\n",
+        None => ",\n",
+    });
+}
+
+/// Appends `v` exactly as `format!("{v:?}")` writes it (Rust's shortest round-trip form:
+/// decimal for 10⁻⁴ ≤ |v| < 10¹⁶ and zero, with at least one fractional digit, else
+/// `1.5e-7`), about three times faster, from the digits of Ryū: the same shortest digits,
+/// the ones nearest to `v`, except when `v` lies exactly halfway between two such
+/// candidates (Ryū takes the even one, Rust the larger): those values, found by their
+/// binary valuation ([`maybe_tie`]), go through `format!`. Checked against `format!` in the
+/// tests.
+pub fn push_f64(s: &mut String, v: f64) {
+    if !v.is_finite() {
+        let _ = write!(s, "{v:?}");
+        return;
     }
-    s.push('\n');
+    let mut buf = ryu::Buffer::new();
+    let text = buf.format_finite(v);
+    let (sign, body) = match text.strip_prefix('-') {
+        Some(b) => ("-", b),
+        None => ("", text),
+    };
+    if maybe_tie(v, body) {
+        let _ = write!(s, "{v:?}");
+        return;
+    }
+    // Ryū writes 10⁻⁵ ≤ |v| < 10⁻⁴ as `0.0000ddd`, Rust's Debug as `d.dde-5`; every other
+    // finite value the same way.
+    match body.strip_prefix("0.0000") {
+        Some(digits) if !digits.is_empty() => {
+            s.push_str(sign);
+            let (first, rest) = digits.split_at(1);
+            s.push_str(first);
+            if !rest.is_empty() {
+                s.push('.');
+                s.push_str(rest);
+            }
+            s.push_str("e-5");
+        }
+        _ => s.push_str(text),
+    }
+}
+
+/// `v` (finite, written `body` by Ryū, without its sign) may lie exactly halfway between
+/// two shortest candidates: then `v` = (10 m + 5) · 10^(k−1), where 10^k is the place of
+/// the last digit written, so its binary valuation (the exponent of its lowest set bit) is
+/// k − 1. A necessary condition, true for few values (e.g. large ones with a short binary
+/// fraction); zero is never a tie.
+fn maybe_tie(v: f64, body: &str) -> bool {
+    if v == 0.0 {
+        return false;
+    }
+    let (mantissa, exp10) = match body.split_once('e') {
+        Some((m, e)) => (m, e.parse::<i32>().unwrap_or(0)),
+        None => (body, 0),
+    };
+    // The place of the last significant digit.
+    let k = match mantissa.split_once('.') {
+        // `1200.0`: an integer; its trailing zeros are not digits Ryū chose.
+        Some((int, "0")) => {
+            let digits = int.trim_end_matches('0');
+            exp10 + (int.len() - digits.len()) as i32
+        }
+        Some((_, frac)) => exp10 - frac.len() as i32,
+        None => exp10,
+    };
+    let bits = v.to_bits();
+    let (exp, frac) = ((bits >> 52) & 0x7ff, bits & ((1 << 52) - 1));
+    let (m, e) = if exp == 0 {
+        (frac, -1074)
+    } else {
+        (frac | 1 << 52, exp as i32 - 1075)
+    };
+    e + m.trailing_zeros() as i32 == k - 1
 }
 
 /// A parsed row.
@@ -241,6 +309,57 @@ pub fn parse_row_with_design(line: &str, n_params: usize, design: bool) -> Resul
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `push_f64` writes what `format!("{v:?}")` writes, for random bit patterns (every
+    /// exponent), random values near each power of ten (where the layout switches) and the
+    /// special values.
+    #[test]
+    fn push_f64_writes_what_debug_writes() {
+        let mut x = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let mut values = vec![
+            0.0,
+            -0.0,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE,
+            f64::MAX,
+            f64::MIN,
+            5e-324,
+            1e-4,
+            1e-5,
+            1e16,
+            0.1 + 0.2,
+            // Exactly halfway between two shortest candidates (Rust takes the larger).
+            f64::from_bits(0x4317_9085_685d_83c9),
+            1.0 + 2f64.powi(-17),
+            -(1.0 + 2f64.powi(-17)),
+        ];
+        for _ in 0..400_000 {
+            values.push(f64::from_bits(next()));
+        }
+        for e in -330..=310 {
+            let p = 10f64.powi(e);
+            for _ in 0..200 {
+                let f = (next() >> 11) as f64 / (1u64 << 53) as f64;
+                values.push(p * (0.5 + f));
+                values.push(-p * (1.0 + 9.0 * f));
+            }
+            values.extend([p, p.next_down(), p.next_up()]);
+        }
+        let mut s = String::new();
+        for v in values {
+            s.clear();
+            push_f64(&mut s, v);
+            assert_eq!(s, format!("{v:?}"), "bits {:#x}", v.to_bits());
+        }
+    }
 
     #[test]
     fn rows_round_trip_exactly() {
