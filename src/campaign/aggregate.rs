@@ -44,6 +44,10 @@ use std::path::Path;
 
 pub use rows::{Input, WORST_PLANTS};
 
+/// Allocations of at least this many bytes are mapped on their own during the aggregation
+/// ([`crate::report::output::fsops::map_large_allocations`]).
+const LARGE_ALLOCATION: usize = 1 << 20;
+
 /// At most this many points are drawn in a scatter plot (an even subsample beyond).
 pub const SCATTER_POINTS: usize = 20_000;
 
@@ -59,48 +63,119 @@ pub fn aggregate(
     let spec = c.plan.spec();
     let params = c.plan.columns();
     let dir = stage.path(COLUMNS_DIR);
-    let streamed = rows::stream(stage, dir, inputs, &c.plan, &range)?;
+    crate::report::output::fsops::map_large_allocations(LARGE_ALLOCATION);
+    let mut streamed = rows::stream(stage, dir, inputs, &c.plan, &range)?;
     fault::point("after-plants-csv");
-    // The last Parquet row group's buffers.
     release_freed_memory();
+    let parquet_job = streamed.parquet.take();
     let cols = &streamed.columns;
     let n = range.len();
-    // The column statistics and the Spearman ranking beside the PRCC, when both fit in
-    // memory at once (not at a million plants: one after the other there, each on every
-    // core).
-    let statistics = || -> Result<_, CampaignError> {
-        let (metrics, histograms, ranks, tails) = column_statistics(stage, cols, spec, n)?;
-        release_freed_memory();
-        let sensitivity = ranking::rank_parameters(cols, &params, &ranks)?;
-        Ok((metrics, histograms, tails, sensitivity))
-    };
-    // One metric at a time at a million plants (the parameters' ranks are held meanwhile).
-    let correlations =
-        || super::analysis::correlations(cols, c, &range, ranking::columns_at_once(n));
-    let beside = ranking::BYTES_PER_PLANT * ranking::columns_at_once(n)
-        + super::analysis::correlation_bytes_per_plant(params.len());
-    let (stats, corr) = if beside.saturating_mul(n) <= ranking::AGGREGATE_MEMORY {
-        rayon::join(statistics, correlations)
-    } else {
-        // One thread for the PRCC too: its parameters' ranks, built in parallel, would
-        // hold several columns more at once.
-        let stats = statistics();
-        let corr = match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
-            Ok(pool) => pool.install(correlations),
-            Err(_) => correlations(),
+    let plan = &c.plan;
+    std::thread::scope(|scope| -> Result<Headline, CampaignError> {
+        // plants.parquet beside the statistics (a run's chunks; a shard's rows were written
+        // with the stream).
+        let mut parquet = parquet_job.map(|job| scope.spawn(move || job.run(plan)));
+        let scratch = super::analysis::scratch(stage)?;
+        // The column statistics, then the exceedance curves beside the Spearman ranking.
+        let statistics = || -> Result<_, CampaignError> {
+            let (metrics, histograms, ranks, tails) = column_statistics(stage, cols, spec, n)?;
+            release_freed_memory();
+            let (exceedance, sensitivity) = rayon::join(
+                || super::analysis::exceedance(&scratch, &tails, spec, n),
+                || ranking::rank_parameters(cols, &params, &ranks),
+            );
+            Ok((metrics, histograms, exceedance?, sensitivity?))
         };
-        (stats, corr)
-    };
-    let (metrics, histograms, tails, sensitivity) = stats?;
-    let corr = corr?;
-    release_freed_memory();
-    // Every figure left, in parallel.
-    let (scatters, analysis) = rayon::join(
-        || scatter_figures(stage, cols, &params, &sensitivity, spec, n),
-        || super::analysis::analyse(stage, cols, c, &range, corr, &sensitivity, &tails),
-    );
-    let (scatters, analysis) = (scatters?, analysis?);
-    release_freed_memory();
+        // The PRCC, then what needs only it (the Sobol' indices and the scatter-plot
+        // matrix). One metric at a time at a million plants (the parameters' ranks are
+        // held meanwhile).
+        let correlations =
+            || super::analysis::correlations(cols, c, &range, ranking::columns_at_once(n));
+        let draw_design = |corr: &super::analysis::Correlations| {
+            super::analysis::design_part(stage, &scratch, cols, c, &range, corr)
+        };
+        // Both branches at once when they fit in memory (not at a million plants: one
+        // after the other there, each on every core).
+        let beside = ranking::BYTES_PER_PLANT * ranking::columns_at_once(n)
+            + super::analysis::correlation_bytes_per_plant(params.len());
+        let (stats, corr, design) = if beside.saturating_mul(n) <= ranking::AGGREGATE_MEMORY {
+            let (stats, corr) = rayon::join(statistics, || {
+                let corr = correlations()?;
+                let d = draw_design(&corr)?;
+                Ok::<_, CampaignError>((corr, d))
+            });
+            let (corr, d) = corr?;
+            (stats?, corr, Some(d))
+        } else {
+            let stats = statistics()?;
+            // Done before the PRCC's memory is taken.
+            join(&mut parquet)?;
+            // One thread for the PRCC too: its parameters' ranks, built in parallel, would
+            // hold several columns more at once.
+            let corr = match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
+                Ok(pool) => pool.install(correlations),
+                Err(_) => correlations(),
+            }?;
+            (stats, corr, None)
+        };
+        let (metrics, histograms, exceedance, sensitivity) = stats;
+        release_freed_memory();
+        // The figures left, in parallel (the matrix too, when not drawn yet).
+        let (scatters, analysis) = rayon::join(
+            || scatter_figures(stage, cols, &params, &sensitivity, spec, n),
+            || {
+                let d = match design {
+                    Some(d) => d,
+                    None => draw_design(&corr)?,
+                };
+                super::analysis::finish(stage, c, &range, corr, d, exceedance, &sensitivity)
+            },
+        );
+        let (scatters, analysis) = (scatters?, analysis?);
+        release_freed_memory();
+        join(&mut parquet)?;
+        write_summary(
+            stage,
+            c,
+            &range,
+            &streamed,
+            metrics,
+            histograms,
+            scatters,
+            analysis,
+            sensitivity,
+            info,
+        )
+    })
+}
+
+/// Waits for the `plants.parquet` thread (once).
+fn join(
+    h: &mut Option<std::thread::ScopedJoinHandle<'_, Result<(), CampaignError>>>,
+) -> Result<(), CampaignError> {
+    match h.take() {
+        Some(h) => h.join().expect("the Parquet writer does not panic"),
+        None => Ok(()),
+    }
+}
+
+/// `summary.json` and `report.html` from the statistics and the analyses; the headline.
+#[allow(clippy::too_many_arguments)]
+fn write_summary(
+    stage: &Staged,
+    c: &Campaign,
+    range: &Range<usize>,
+    streamed: &rows::Streamed,
+    metrics: Vec<ColumnStats>,
+    histograms: Vec<Figure>,
+    scatters: Vec<Figure>,
+    analysis: super::analysis::Analysis,
+    sensitivity: Vec<Sensitivity>,
+    info: RunInfo,
+) -> Result<Headline, CampaignError> {
+    let spec = c.plan.spec();
+    let params = c.plan.columns();
+    let n = range.len();
     let summary = Summary {
         scenario_sha256: c.hash.clone(),
         first_plant: range.start,
@@ -123,7 +198,7 @@ pub fn aggregate(
         summary,
         histograms,
         scatters,
-        notes: report_notes(c.plan.plants(), &range)
+        notes: report_notes(c.plan.plants(), range)
             .into_iter()
             .chain(analysis.notes)
             .collect(),

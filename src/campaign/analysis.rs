@@ -162,74 +162,94 @@ pub fn correlations(
     })
 }
 
-/// Runs the rest of the analyses (module docs) over the rows of plants `range`, from
-/// their [`correlations`]; writes `sobol.json` into `stage` for a whole `saltelli`
-/// campaign. The figures are drawn in parallel.
-pub fn analyse(
+/// The scratch directory of the analyses' figures in `stage` (created; [`finish`] removes
+/// it).
+pub fn scratch(stage: &Staged) -> Result<PathBuf, CampaignError> {
+    let scratch = stage.path(SCRATCH);
+    std::fs::create_dir_all(&scratch).map_err(io(&scratch))?;
+    Ok(scratch)
+}
+
+/// What needs only the [`Correlations`] (so it can be drawn beside the column statistics
+/// and the Spearman ranking): the Sobol' indices of a whole `saltelli` campaign
+/// (`sobol.json` and their section) and the scatter-plot matrix.
+pub struct DesignPart {
+    notes: Vec<String>,
+    sobol: Option<Section>,
+    matrix: Section,
+}
+
+/// The [`DesignPart`] of the rows of plants `range`; writes `sobol.json` into `stage` for
+/// a whole `saltelli` campaign; figures into `scratch` ([`scratch`]).
+pub fn design_part(
     stage: &Staged,
+    scratch: &Path,
     cols: &dyn ColumnSource,
     c: &Campaign,
     range: &Range<usize>,
+    corr: &Correlations,
+) -> Result<DesignPart, CampaignError> {
+    let pass = corr.pass.as_deref();
+    let mut notes = Vec::new();
+    let mut sobol = None;
+    if let Some(base) = c.plan.saltelli_base() {
+        if range.start == 0 && range.end == c.plan.plants() {
+            let file = sobol_all(cols, c, base, pass)?;
+            let sp = stage.path(SOBOL_FILE);
+            let text = serde_json::to_string_pretty(&file).map_err(encode_err(SOBOL_FILE))?;
+            std::fs::write(&sp, text + "\n").map_err(io(&sp))?;
+            let figs = sobol_figures(scratch, &file)?;
+            sobol = Some((uq::sobol_section(&file, &figs), file));
+        } else {
+            notes.push("Sobol' indices need the whole Saltelli design: merge the shards (`edfj-mc merge`) for sobol.json.".into());
+        }
+        notes.push("A Saltelli design's plants are not independent (an AB_i row shares all but one parameter with its A row): the statistics are unbiased, but the pass rate's interval, which assumes independent plants, is too narrow; see the Sobol' section for the pass rate over block A.".into());
+    }
+    let matrix = matrix(
+        scratch,
+        cols,
+        c,
+        pass,
+        (&corr.prcc, corr.prcc_pass.as_deref()),
+        sobol.as_ref().map(|(_, f)| f),
+    )?;
+    Ok(DesignPart {
+        notes,
+        sobol: sobol.map(|(s, _)| s),
+        matrix,
+    })
+}
+
+/// The analyses' result (module docs) over the rows of plants `range` from their
+/// [`correlations`], [`design_part`], exceedance section ([`exceedance`]) and Spearman
+/// ranking: draws the tornado charts and removes the scratch directory.
+pub fn finish(
+    stage: &Staged,
+    c: &Campaign,
+    range: &Range<usize>,
     corr: Correlations,
+    design: DesignPart,
+    exceedance: Section,
     spearman: &[Sensitivity],
-    tails: &[ColumnTail],
 ) -> Result<Analysis, CampaignError> {
     let scratch = stage.path(SCRATCH);
-    std::fs::create_dir_all(&scratch).map_err(io(&scratch))?;
     let names = c.plan.columns();
-    let spec = c.plan.spec();
-    let n = range.len();
     let Correlations {
-        pass,
-        prcc,
-        prcc_pass,
-        prcc_plants,
+        prcc, prcc_plants, ..
     } = corr;
     let rows = prcc_plants;
     let threshold = crate::stats::prcc::significance95(rows, names.len());
     let info = PrccInfo {
         rows,
-        plants: n,
+        plants: range.len(),
         threshold,
     };
-    // The exceedance and PRCC figures beside the Sobol' indices and the matrix.
-    let (figures, rest) = rayon::join(
-        || -> Result<_, CampaignError> {
-            Ok((
-                exceedance(&scratch, tails, spec, n)?,
-                tornado_figures(&scratch, &prcc, spearman, threshold)?,
-            ))
-        },
-        || -> Result<_, CampaignError> {
-            let mut notes = Vec::new();
-            let mut sobol = None;
-            if let Some(base) = c.plan.saltelli_base() {
-                if range.start == 0 && range.end == c.plan.plants() {
-                    let file = sobol_all(cols, c, base, pass.as_deref())?;
-                    let sp = stage.path(SOBOL_FILE);
-                    let text =
-                        serde_json::to_string_pretty(&file).map_err(encode_err(SOBOL_FILE))?;
-                    std::fs::write(&sp, text + "\n").map_err(io(&sp))?;
-                    let figs = sobol_figures(&scratch, &file)?;
-                    sobol = Some((uq::sobol_section(&file, &figs), file));
-                } else {
-                    notes.push("Sobol' indices need the whole Saltelli design: merge the shards (`edfj-mc merge`) for sobol.json.".into());
-                }
-                notes.push("A Saltelli design's plants are not independent (an AB_i row shares all but one parameter with its A row): the statistics are unbiased, but the pass rate's interval, which assumes independent plants, is too narrow; see the Sobol' section for the pass rate over block A.".into());
-            }
-            let matrix = matrix(
-                &scratch,
-                cols,
-                c,
-                pass.as_deref(),
-                (&prcc, prcc_pass.as_deref()),
-                sobol.as_ref().map(|(_, f)| f),
-            )?;
-            Ok((notes, sobol.map(|(s, _)| s), matrix))
-        },
-    );
-    let (exceedance, tornado) = figures?;
-    let (notes, sobol, matrix) = rest?;
+    let tornado = tornado_figures(&scratch, &prcc, spearman, threshold)?;
+    let DesignPart {
+        notes,
+        sobol,
+        matrix,
+    } = design;
     let mut sections = vec![exceedance];
     sections.extend(sobol);
     sections.push(uq::prcc_section(&prcc, spearman, &info, &tornado));
@@ -333,8 +353,9 @@ fn unit_suffix(unit: &str) -> String {
     }
 }
 
-/// Exceedance figures: one per metric, or one per column where the joints' limits differ.
-fn exceedance(
+/// Exceedance figures: one per metric, or one per column where the joints' limits differ
+/// (into `dir`, the [`scratch`] directory).
+pub fn exceedance(
     dir: &Path,
     tails: &[ColumnTail],
     spec: &Spec,

@@ -109,12 +109,97 @@ impl<'a> Chunk<'a> {
 
     /// Row `r` diverged.
     pub fn diverged(&self, r: usize) -> bool {
-        self.flags(r) & 1 != 0
+        flag_diverged(self.flags(r))
     }
 
     /// Row `r`'s `pass` (None without a spec).
     pub fn pass(&self, r: usize) -> Option<bool> {
-        let f = self.flags(r);
-        (f & 2 != 0).then_some(f & 4 != 0)
+        flag_pass(self.flags(r))
+    }
+}
+
+fn flag_diverged(f: u8) -> bool {
+    f & 1 != 0
+}
+
+fn flag_pass(f: u8) -> Option<bool> {
+    (f & 2 != 0).then_some(f & 4 != 0)
+}
+
+/// A chunk's `.bin` read in pieces (one column's rows, the divergences and passes) rather
+/// than whole, so that a reader gathering one column across chunks holds only that column.
+pub struct ChunkFile {
+    file: std::fs::File,
+    rows: usize,
+    cols: usize,
+}
+
+impl ChunkFile {
+    /// Opens `path`; `None` unless it has the size and header of `rows` plants of `cols`
+    /// columns (as [`Chunk::parse`] checks).
+    pub fn open(path: &std::path::Path, rows: usize, cols: usize) -> std::io::Result<Option<Self>> {
+        use std::os::unix::fs::FileExt;
+        let file = std::fs::File::open(path)?;
+        if file.metadata()?.len() != size(rows, cols) as u64 {
+            return Ok(None);
+        }
+        let mut head = [0u8; HEADER];
+        file.read_exact_at(&mut head, 0)?;
+        let word =
+            |i: usize| u64::from_le_bytes(head[8 + 8 * i..16 + 8 * i].try_into().expect("8 bytes"));
+        let ok = &head[..8] == MAGIC && word(0) == rows as u64 && word(1) == cols as u64;
+        Ok(ok.then_some(ChunkFile { file, rows, cols }))
+    }
+
+    /// Appends column `c`'s values of rows `r` to `out`; only those of the rows `keep`
+    /// accepts (by row index in `r`).
+    pub fn column(
+        &self,
+        c: usize,
+        r: std::ops::Range<usize>,
+        keep: impl Fn(usize) -> bool,
+        scratch: &mut Vec<u8>,
+        out: &mut Vec<f64>,
+    ) -> std::io::Result<()> {
+        use std::os::unix::fs::FileExt;
+        scratch.resize(8 * r.len(), 0);
+        self.file
+            .read_exact_at(scratch, (HEADER + 8 * (self.rows * c + r.start)) as u64)?;
+        out.extend(
+            scratch
+                .chunks_exact(8)
+                .enumerate()
+                .filter(|(i, _)| keep(*i))
+                .map(|(_, b)| f64::from_le_bytes(b.try_into().expect("8 bytes"))),
+        );
+        Ok(())
+    }
+
+    /// Appends rows `r`'s divergence flags, divergence times and passes.
+    pub fn trailing(
+        &self,
+        r: std::ops::Range<usize>,
+        diverged: &mut Vec<bool>,
+        t_diverged: &mut Vec<Option<f64>>,
+        pass: &mut Vec<Option<bool>>,
+    ) -> std::io::Result<()> {
+        use std::os::unix::fs::FileExt;
+        let mut t = vec![0u8; 8 * r.len()];
+        self.file.read_exact_at(
+            &mut t,
+            (HEADER + 8 * (self.rows * self.cols + r.start)) as u64,
+        )?;
+        let mut f = vec![0u8; r.len()];
+        self.file.read_exact_at(
+            &mut f,
+            (HEADER + 8 * (self.rows * self.cols + self.rows) + r.start) as u64,
+        )?;
+        t_diverged.extend(t.chunks_exact(8).map(|b| {
+            let t = f64::from_le_bytes(b.try_into().expect("8 bytes"));
+            (!t.is_nan()).then_some(t)
+        }));
+        diverged.extend(f.iter().map(|&x| flag_diverged(x)));
+        pass.extend(f.iter().map(|&x| flag_pass(x)));
+        Ok(())
     }
 }

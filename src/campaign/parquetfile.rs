@@ -195,23 +195,91 @@ impl PlantsParquet {
     /// Writes the rows held as one row group, column by column in the table's order.
     fn write_group(&mut self) -> Result<(), CampaignError> {
         let mut g = std::mem::take(&mut self.group);
+        let numbers = std::mem::take(&mut g.numbers);
+        let r = self.write_group_with(&g, &mut |c, out| {
+            out.extend_from_slice(&numbers[c]);
+            Ok(())
+        });
+        // The buffers' capacity is kept for the next group.
+        g.plant.clear();
+        g.design.clear();
+        g.base.clear();
+        g.numbers = numbers;
+        g.numbers.iter_mut().for_each(Vec::clear);
+        g.diverged.clear();
+        g.t_diverged.clear();
+        g.pass.clear();
+        self.group = g;
+        r
+    }
+
+    /// The end of the row group that plant `plant` starts or continues (exclusive; the
+    /// file's last group may end before it).
+    pub fn group_end(&self, plant: usize) -> usize {
+        (plant / self.group_rows + 1) * self.group_rows
+    }
+
+    /// Writes plants `plants` (a whole row group: from a multiple of the group size, or the
+    /// file's first plant, to [`group_end`](Self::group_end) or the file's last plant) as
+    /// one row group, the same bytes as [`push`](Self::push) of each row: their
+    /// `diverged`, `t_diverged` and `pass` cells, and `number(c, out)` appends
+    /// numeric column `c`'s values (a metric's only for the plants that did not diverge),
+    /// one column at a time, so that only one numeric column is held. Not mixed with
+    /// [`push`](Self::push).
+    pub fn write_columns(
+        &mut self,
+        plants: std::ops::Range<usize>,
+        design: impl Fn(usize) -> Option<(String, usize)>,
+        diverged: Vec<bool>,
+        t_diverged: Vec<Option<f64>>,
+        pass: Vec<Option<bool>>,
+        number: &mut dyn FnMut(usize, &mut Vec<f64>) -> Result<(), CampaignError>,
+    ) -> Result<(), CampaignError> {
+        debug_assert!(self.group.plant.is_empty(), "not mixed with push");
+        let mut g = Group {
+            diverged,
+            t_diverged,
+            pass,
+            ..Group::default()
+        };
+        for plant in plants {
+            g.plant.push(plant as i64);
+            if let Some((tag, base)) = design(plant) {
+                g.design.push(ByteArray::from(tag.into_bytes()));
+                g.base.push(base as i64);
+            }
+        }
+        self.write_group_with(&g, number)
+    }
+
+    /// Writes `g` (its numeric columns from `number`, see
+    /// [`write_columns`](Self::write_columns)) as one row group, column by column in the
+    /// table's order.
+    fn write_group_with(
+        &mut self,
+        g: &Group,
+        number: &mut dyn FnMut(usize, &mut Vec<f64>) -> Result<(), CampaignError>,
+    ) -> Result<(), CampaignError> {
         if g.plant.is_empty() {
-            self.group = g;
             return Ok(());
         }
         let err = parquet_err(&self.path);
         let mut rg = self.writer.next_row_group().map_err(&err)?;
         let metric_defs: Vec<i16> = g.diverged.iter().map(|d| i16::from(!d)).collect();
-        let mut numbers = g.numbers.iter();
+        let mut values = Vec::with_capacity(g.plant.len());
+        let mut c = 0;
         for kind in &self.kinds {
+            if matches!(kind, ColumnKind::Parameter | ColumnKind::Metric) {
+                values.clear();
+                number(c, &mut values)?;
+                c += 1;
+            }
             let r = match kind {
                 ColumnKind::Plant => column::<Int64Type, _>(&mut rg, &g.plant, None),
                 ColumnKind::Design => column::<ByteArrayType, _>(&mut rg, &g.design, None),
                 ColumnKind::Base => column::<Int64Type, _>(&mut rg, &g.base, None),
-                ColumnKind::Parameter => column::<DoubleType, _>(&mut rg, next(&mut numbers), None),
-                ColumnKind::Metric => {
-                    column::<DoubleType, _>(&mut rg, next(&mut numbers), Some(&metric_defs))
-                }
+                ColumnKind::Parameter => column::<DoubleType, _>(&mut rg, &values, None),
+                ColumnKind::Metric => column::<DoubleType, _>(&mut rg, &values, Some(&metric_defs)),
                 ColumnKind::Diverged => column::<BoolType, _>(&mut rg, &g.diverged, None),
                 ColumnKind::TDiverged => optional::<DoubleType, _>(&mut rg, &g.t_diverged),
                 ColumnKind::Pass => optional::<BoolType, _>(&mut rg, &g.pass),
@@ -219,15 +287,6 @@ impl PlantsParquet {
             r.map_err(&err)?;
         }
         rg.close().map_err(&err)?;
-        // The buffers' capacity is kept for the next group.
-        g.plant.clear();
-        g.design.clear();
-        g.base.clear();
-        g.numbers.iter_mut().for_each(Vec::clear);
-        g.diverged.clear();
-        g.t_diverged.clear();
-        g.pass.clear();
-        self.group = g;
         Ok(())
     }
 }
@@ -242,12 +301,6 @@ fn parquet_type(kind: ColumnKind) -> (Physical, Repetition) {
         ColumnKind::Diverged => (Physical::BOOLEAN, Repetition::REQUIRED),
         ColumnKind::Pass => (Physical::BOOLEAN, Repetition::OPTIONAL),
     }
-}
-
-fn next<'a>(numbers: &mut std::slice::Iter<'a, Vec<f64>>) -> &'a [f64] {
-    numbers
-        .next()
-        .expect("one numeric column per parameter and metric column")
 }
 
 /// Writes the next column of `rg`: `values` (the non-null ones), `defs` (1 present, 0 null)

@@ -25,8 +25,10 @@ const BLOCK: usize = 1 << 14;
 /// [`BYTES_PER_PLANT`] per plant in flight, so a million plants are sorted one column at a
 /// time and a hundred thousand on every core.
 pub const AGGREGATE_MEMORY: usize = 40 << 20;
-/// Bytes per plant of one column being sorted.
-pub const BYTES_PER_PLANT: usize = 28;
+/// Bytes per plant of one column being sorted: the column, its (key, position) pairs and
+/// the radix sort's second buffer of them ([`crate::stats::sensitivity::radix_sort`]; 28
+/// when the sort runs in place on every core, one column at a time).
+pub const BYTES_PER_PLANT: usize = 40;
 
 /// How many columns of `n` plants may be sorted at once.
 pub fn columns_at_once(n: usize) -> usize {

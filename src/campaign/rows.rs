@@ -1,7 +1,10 @@
 //! Stage 1 of the aggregation: the rows of a campaign read once, in plant order, into the
-//! staged `plants.csv`, `plants.parquet` ([`super::parquetfile`], row group by row group,
-//! encoded on a thread of its own a few chunks behind) and one binary file per numeric
-//! column, while divergences, passes and the worst plants are counted.
+//! staged `plants.csv` and one binary file per numeric column, while divergences, passes and
+//! the worst plants are counted. `plants.parquet` ([`super::parquetfile`], row group by row
+//! group): a shard's rows are encoded on a thread of their own a few batches behind the
+//! stream; a run's own chunks are left to a [`ParquetJob`], which reads their `.bin` files
+//! again beside the aggregation's statistics, so that its compression is off the stream's
+//! path.
 //!
 //! Two kinds of input: a run's own chunks ([`Input::Chunk`]: the rows are copied into
 //! `plants.csv` as they are and the numbers come from the chunk's binary file, with no text
@@ -10,7 +13,7 @@
 //! the spec give it, a diverged plant without metrics and with its time). Both give the same
 //! numbers, because the text is shortest round-trip (see [`super::chunkfile`]).
 
-use super::chunkfile::Chunk;
+use super::chunkfile::{Chunk, ChunkFile};
 use super::error::{io, CampaignError};
 use super::parquetfile::{self, PlantsParquet};
 use super::spec::Spec;
@@ -53,6 +56,87 @@ pub struct Streamed {
     pub passes: usize,
     /// The worst plants.
     pub worst: Worst,
+    /// `plants.parquet` still to write, when every input is a chunk of this run: the
+    /// aggregation runs it beside its statistics ([`ParquetJob::run`]).
+    pub parquet: Option<ParquetJob>,
+}
+
+/// `plants.parquet` of a run's own chunks, written from their `.bin` files (read again, so
+/// that it need not keep pace with the stream) on a thread of the caller's: row group by row
+/// group, each numeric column gathered from the group's chunks in turn, so that one column
+/// of a row group is held (0.5 MB) instead of the whole group (18 MB).
+pub struct ParquetJob {
+    writer: PlantsParquet,
+    chunks: Vec<(PathBuf, Range<usize>)>,
+}
+
+impl ParquetJob {
+    /// Writes every row group in order, then the footer.
+    pub fn run(self, plan: &CampaignPlan) -> Result<(), CampaignError> {
+        let mut w = self.writer;
+        let n_params = plan.dims();
+        let cols = n_params + MetricColumn::COUNT;
+        let (Some(first), Some(last)) = (self.chunks.first(), self.chunks.last()) else {
+            return w.finish();
+        };
+        let (mut lo, end) = (first.1.start, last.1.end);
+        let mut next = 0;
+        let mut scratch = Vec::new();
+        while lo < end {
+            let hi = w.group_end(lo).min(end);
+            // The chunks holding plants lo..hi, with the rows of each that are in it.
+            let mut parts = Vec::new();
+            while next < self.chunks.len() && self.chunks[next].1.start < hi {
+                let (path, plants) = &self.chunks[next];
+                let f = ChunkFile::open(path, plants.len(), cols)
+                    .map_err(io(path))?
+                    .ok_or_else(|| {
+                        CampaignError::Mismatch(format!(
+                            "{}: changed while the aggregation read it",
+                            path.display()
+                        ))
+                    })?;
+                let rows = lo.max(plants.start) - plants.start..hi.min(plants.end) - plants.start;
+                parts.push((f, rows, path));
+                if plants.end > hi {
+                    break; // it continues in the next row group
+                }
+                next += 1;
+            }
+            let (mut diverged, mut t, mut pass) = (Vec::new(), Vec::new(), Vec::new());
+            for (f, rows, path) in &parts {
+                f.trailing(rows.clone(), &mut diverged, &mut t, &mut pass)
+                    .map_err(io(path))?;
+            }
+            let diverged_rows = diverged.clone();
+            w.write_columns(
+                lo..hi,
+                |k| plan.design(k),
+                diverged,
+                t,
+                pass,
+                &mut |c, out| {
+                    let mut at = 0;
+                    for (f, rows, path) in &parts {
+                        let d = &diverged_rows[at..at + rows.len()];
+                        // A diverged plant's metrics are null, not values.
+                        f.column(
+                            c,
+                            rows.clone(),
+                            |i| c < n_params || !d[i],
+                            &mut scratch,
+                            out,
+                        )
+                        .map_err(io(path))?;
+                        at += rows.len();
+                    }
+                    Ok(())
+                },
+            )?;
+            lo = hi;
+        }
+        w.finish()
+    }
 }
 
 impl Streamed {
@@ -104,15 +188,41 @@ pub fn stream(
         diverged: 0,
         passes: 0,
         worst: Worst { rows: Vec::new() },
+        parquet: None,
     };
-    // plants.parquet is encoded and compressed on a thread of its own, a few batches of
-    // rows behind.
+    let chunks: Option<Vec<(PathBuf, Range<usize>)>> = inputs
+        .iter()
+        .map(|i| match i {
+            Input::Chunk {
+                numbers, plants, ..
+            } => Some((numbers.clone(), plants.clone())),
+            Input::Rows(_) => None,
+        })
+        .collect();
+    if let Some(chunks) = chunks {
+        // A run's chunks: plants.parquet later, from the chunks' files, beside the
+        // statistics.
+        let mut out = Sinks { csv, parquet: None };
+        stream_inputs(&mut s, &mut out, inputs, &header, plan, range)?;
+        out.csv.flush().map_err(io(&plants_path))?;
+        s.columns.finish()?;
+        s.parquet = Some(ParquetJob {
+            writer: parquet,
+            chunks,
+        });
+        return Ok(s);
+    }
+    // A shard's rows: plants.parquet is encoded and compressed on a thread of its own, a
+    // few batches of rows behind.
     let (tx, rx) = std::sync::mpsc::sync_channel::<ParquetRows>(PARQUET_QUEUE);
     let (streamed, written) = std::thread::scope(|scope| {
         let writer = scope.spawn(move || write_parquet(parquet, rx, plan));
-        let mut out = Sinks { csv, parquet: tx };
+        let mut out = Sinks {
+            csv,
+            parquet: Some(tx),
+        };
         let streamed = stream_inputs(&mut s, &mut out, inputs, &header, plan, range);
-        drop(out.parquet);
+        drop(out.parquet.take());
         let streamed = streamed.and_then(|()| out.csv.flush().map_err(io(&plants_path)));
         (
             streamed,
@@ -152,16 +262,7 @@ fn write_parquet(
             ParquetRows::Chunk(bytes, plants) => {
                 let chunk = Chunk::parse(&bytes, plants.len(), cols)
                     .expect("a chunk checked by the stream");
-                for (r, plant) in plants.enumerate() {
-                    w.push(
-                        plant,
-                        plan.design(plant),
-                        |c| chunk.value(c, r),
-                        chunk.diverged(r),
-                        chunk.t_diverged(r),
-                        chunk.pass(r),
-                    )?;
-                }
+                push_chunk(&mut w, &chunk, plants, plan)?;
             }
             ParquetRows::Rows(rows) => {
                 for row in rows {
@@ -181,6 +282,26 @@ fn write_parquet(
         }
     }
     w.finish()
+}
+
+/// A chunk's rows into `plants.parquet`.
+fn push_chunk(
+    w: &mut PlantsParquet,
+    chunk: &Chunk<'_>,
+    plants: Range<usize>,
+    plan: &CampaignPlan,
+) -> Result<(), CampaignError> {
+    for (r, plant) in plants.enumerate() {
+        w.push(
+            plant,
+            plan.design(plant),
+            |c| chunk.value(c, r),
+            chunk.diverged(r),
+            chunk.t_diverged(r),
+            chunk.pass(r),
+        )?;
+    }
+    Ok(())
 }
 
 /// The stream's loop over the inputs (see [`stream`]).
@@ -223,19 +344,23 @@ fn stream_inputs(
     Ok(())
 }
 
-/// Where the rows go: `plants.csv` (as text) and the thread writing `plants.parquet`.
+/// Where the rows go: `plants.csv` (as text) and the thread writing `plants.parquet`
+/// (none when it is written later, from the chunks' files: [`ParquetJob`]).
 struct Sinks {
     csv: BufWriter<std::fs::File>,
-    parquet: std::sync::mpsc::SyncSender<ParquetRows>,
+    parquet: Option<std::sync::mpsc::SyncSender<ParquetRows>>,
 }
 
 impl Sinks {
-    /// Hands rows to the Parquet writer; an error when it has stopped (its own error is
-    /// the one [`stream`] reports).
+    /// Hands rows to the Parquet writer, if it takes them from the stream; an error when
+    /// it has stopped (its own error is the one [`stream`] reports).
     fn parquet(&self, rows: ParquetRows) -> Result<(), CampaignError> {
-        self.parquet
-            .send(rows)
-            .map_err(|_| CampaignError::Mismatch("the plants.parquet writer stopped".into()))
+        match &self.parquet {
+            Some(tx) => tx
+                .send(rows)
+                .map_err(|_| CampaignError::Mismatch("the plants.parquet writer stopped".into())),
+            None => Ok(()),
+        }
     }
 }
 

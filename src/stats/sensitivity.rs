@@ -62,8 +62,9 @@ pub fn from_key(k: i64) -> f64 {
 
 /// The values `xs` sorted once, as (order key, position) pairs in ascending
 /// [`f64::total_cmp`] order, equal values by position (the order of a stable sort); on
-/// every thread of the rayon pool when `parallel` (the same result). 16 bytes per value;
-/// `xs` may be dropped afterwards: [`split_sorted`] gives the values back.
+/// every thread of the rayon pool when `parallel` (the same result, in place: 16 bytes per
+/// value), else by [`radix_sort`] (32 bytes per value while sorting, about three times
+/// faster). `xs` may be dropped afterwards: [`split_sorted`] gives the values back.
 ///
 /// # Panics
 /// With 2³² values or more (positions are `u32`).
@@ -80,10 +81,54 @@ pub fn sort_keys(xs: &[f64], parallel: bool) -> Vec<(i64, u32)> {
     if parallel {
         use rayon::slice::ParallelSliceMut;
         keyed.par_sort_unstable();
+        keyed
     } else {
-        keyed.sort_unstable();
+        radix_sort(keyed)
     }
-    keyed
+}
+
+/// (order key, position) pairs, given in ascending position, sorted as `sort_unstable`
+/// sorts them: a least-significant-digit radix sort of the keys, byte by byte, which is
+/// stable, so equal keys keep their ascending positions. A byte that is the same for every
+/// key (e.g. the sign and exponent bytes of a column of like values) costs no pass. One
+/// more buffer of the same size while sorting.
+pub fn radix_sort(keyed: Vec<(i64, u32)>) -> Vec<(i64, u32)> {
+    let n = keyed.len();
+    if n < 512 {
+        let mut keyed = keyed;
+        keyed.sort_unstable();
+        return keyed;
+    }
+    debug_assert!(keyed.windows(2).all(|w| w[0].1 < w[1].1));
+    // Signed order is the order of the bits with the sign bit flipped.
+    let bits = |e: &(i64, u32)| (e.0 as u64) ^ (1 << 63);
+    let mut counts = vec![[0usize; 256]; 8];
+    for e in &keyed {
+        let k = bits(e);
+        for (d, c) in counts.iter_mut().enumerate() {
+            c[(k >> (8 * d)) as usize & 0xff] += 1;
+        }
+    }
+    let mut src = keyed;
+    let mut dst = vec![(0i64, 0u32); n];
+    for (d, c) in counts.iter().enumerate() {
+        if c.contains(&n) {
+            continue;
+        }
+        let mut next = [0usize; 256];
+        let mut sum = 0;
+        for (o, &k) in next.iter_mut().zip(c) {
+            *o = sum;
+            sum += k;
+        }
+        for e in &src {
+            let b = (bits(e) >> (8 * d)) as usize & 0xff;
+            dst[next[b]] = *e;
+            next[b] += 1;
+        }
+        std::mem::swap(&mut src, &mut dst);
+    }
+    src
 }
 
 /// The positions in ascending order and the ascending values of [`sort_keys`]' result.
@@ -274,6 +319,44 @@ pub fn most_influential(ranked: &[Sensitivity]) -> Vec<&Sensitivity> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The radix sort gives `sort_unstable`'s order on columns of few distinct values
+    /// (ties), of like values (constant high bytes), with ±0, NaNs of both signs, infinities
+    /// and subnormals, at sizes about its threshold.
+    #[test]
+    fn radix_sort_is_sort_unstable() {
+        let mut x = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for n in [0, 1, 511, 512, 513, 4096, 100_003] {
+            for kind in 0..4 {
+                let xs: Vec<f64> = (0..n)
+                    .map(|_| {
+                        let r = next();
+                        match kind {
+                            0 => f64::from_bits(r),
+                            1 => (r % 7) as f64 - 3.0,
+                            2 => 1e-3 * (1.0 + (r >> 11) as f64 / (1u64 << 53) as f64),
+                            _ => [0.0, -0.0, f64::NAN, -f64::NAN, f64::INFINITY, 5e-324, -1.5]
+                                [(r % 7) as usize],
+                        }
+                    })
+                    .collect();
+                let keyed: Vec<(i64, u32)> = xs
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &v)| (order_key(v), i as u32))
+                    .collect();
+                let mut want = keyed.clone();
+                want.sort_unstable();
+                assert!(radix_sort(keyed) == want, "n = {n}, kind {kind}");
+            }
+        }
+    }
 
     /// The ranks by a stable index sort (the reference [`average_ranks`] must equal).
     fn stable_ranks(v: &[f64]) -> Vec<f64> {

@@ -128,6 +128,19 @@ fn make_dirs_writable(dir: &Path) -> io::Result<()> {
     Ok(())
 }
 
+/// Has every allocation of `bytes` or more mapped on its own, so that freeing it returns it
+/// to the system at once: glibc otherwise raises this threshold to the largest block freed
+/// so far (up to 32 MB), after which the large buffers of the aggregation's sorts come from
+/// its arenas and their freed space is still counted in the peak RSS of the phase after.
+/// A no-op elsewhere.
+pub fn map_large_allocations(bytes: usize) {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes the allocator's policy for later allocations.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, bytes.min(i32::MAX as usize) as i32);
+    }
+}
+
 /// Returns freed heap memory to the system (glibc keeps it in its per-thread arenas, so a
 /// phase that freed its buffers would otherwise still count them in the peak RSS of the
 /// next). A no-op elsewhere.
