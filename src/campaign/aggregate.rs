@@ -76,15 +76,25 @@ pub fn aggregate(
         // with the stream).
         let mut parquet = parquet_job.map(|job| scope.spawn(move || job.run(plan)));
         let scratch = super::analysis::scratch(stage)?;
-        // The column statistics, then the exceedance curves beside the Spearman ranking.
+        // Both branches below at once when they fit in memory (not at a million plants:
+        // one after the other there, each on every core).
+        let beside = ranking::BYTES_PER_PLANT * ranking::columns_at_once(n)
+            + super::analysis::correlation_bytes_per_plant(params.len());
+        let beside = beside.saturating_mul(n) <= ranking::AGGREGATE_MEMORY;
+        // The column statistics, then the exceedance curves beside the Spearman ranking
+        // (at a million plants with the other figures, after the sorts).
         let statistics = || -> Result<_, CampaignError> {
             let (metrics, histograms, ranks, tails) = column_statistics(stage, cols, spec, n)?;
             release_freed_memory();
+            if !beside {
+                let sensitivity = ranking::rank_parameters(cols, &params, &ranks)?;
+                return Ok((metrics, histograms, Err(tails), sensitivity));
+            }
             let (exceedance, sensitivity) = rayon::join(
                 || super::analysis::exceedance(&scratch, &tails, spec, n),
                 || ranking::rank_parameters(cols, &params, &ranks),
             );
-            Ok((metrics, histograms, exceedance?, sensitivity?))
+            Ok((metrics, histograms, Ok(exceedance?), sensitivity?))
         };
         // The PRCC, then what needs only it (the Sobol' indices and the scatter-plot
         // matrix). One metric at a time at a million plants (the parameters' ranks are
@@ -94,11 +104,7 @@ pub fn aggregate(
         let draw_design = |corr: &super::analysis::Correlations| {
             super::analysis::design_part(stage, &scratch, cols, c, &range, corr)
         };
-        // Both branches at once when they fit in memory (not at a million plants: one
-        // after the other there, each on every core).
-        let beside = ranking::BYTES_PER_PLANT * ranking::columns_at_once(n)
-            + super::analysis::correlation_bytes_per_plant(params.len());
-        let (stats, corr, design) = if beside.saturating_mul(n) <= ranking::AGGREGATE_MEMORY {
+        let (stats, corr, design) = if beside {
             let (stats, corr) = rayon::join(statistics, || {
                 let corr = correlations()?;
                 let d = draw_design(&corr)?;
@@ -108,8 +114,10 @@ pub fn aggregate(
             (stats?, corr, Some(d))
         } else {
             let stats = statistics()?;
-            // Done before the PRCC's memory is taken.
+            // Done before the PRCC's memory is taken, and what it and the figures freed
+            // returned first.
             join(&mut parquet)?;
+            release_freed_memory();
             // One thread for the PRCC too: its parameters' ranks, built in parallel, would
             // hold several columns more at once.
             let corr = match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
@@ -120,13 +128,18 @@ pub fn aggregate(
         };
         let (metrics, histograms, exceedance, sensitivity) = stats;
         release_freed_memory();
-        // The figures left, in parallel (the matrix too, when not drawn yet).
+        // The figures left, in parallel (the matrix and the exceedance curves too, when
+        // not drawn yet).
         let (scatters, analysis) = rayon::join(
             || scatter_figures(stage, cols, &params, &sensitivity, spec, n),
             || {
                 let d = match design {
                     Some(d) => d,
                     None => draw_design(&corr)?,
+                };
+                let exceedance = match exceedance {
+                    Ok(e) => e,
+                    Err(tails) => super::analysis::exceedance(&scratch, &tails, spec, n)?,
                 };
                 super::analysis::finish(stage, c, &range, corr, d, exceedance, &sensitivity)
             },

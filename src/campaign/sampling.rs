@@ -26,7 +26,7 @@
 
 use super::saltelli;
 pub use crate::stats::hash::hash4;
-use crate::stats::hash::mix64;
+use crate::stats::hash::{hash4_b, hash4_head, hash4_last, hash4_mid, mix64};
 use std::fmt;
 use std::str::FromStr;
 use std::sync::OnceLock;
@@ -118,6 +118,28 @@ pub struct Sampler {
     perms: Vec<FeistelPerm>,
     /// Sobol: one 32-bit scramble seed per dimension.
     scramble: Vec<u32>,
+    /// Sobol: per dimension, the XOR of the direction numbers of each byte of the point's
+    /// index ([`SobolTable`]).
+    tables: Vec<SobolTable>,
+    /// Sobol: the low bits' hash of (seed, tag), and of each dimension ([`hash4_head`]).
+    low_head: u64,
+    low_dims: Vec<u64>,
+}
+
+/// The XORs of a dimension's direction numbers selected by each byte of a 32-bit index:
+/// `t[b][x]` for the bits of `x` at byte `b`. Four lookups give the XOR over every set bit
+/// of the index (the unscrambled point) exactly.
+type SobolTable = [[u32; 256]; 4];
+
+fn sobol_table(dim: usize) -> Box<SobolTable> {
+    let v = &directions()[dim];
+    let mut t = Box::new([[0u32; 256]; 4]);
+    for (b, row) in t.iter_mut().enumerate() {
+        for x in 1..256usize {
+            row[x] = row[x & (x - 1)] ^ v[8 * b + x.trailing_zeros() as usize];
+        }
+    }
+    t
 }
 
 impl Sampler {
@@ -129,6 +151,8 @@ impl Sampler {
         }
         let mut perms = Vec::new();
         let mut scramble = Vec::new();
+        let mut tables = Vec::new();
+        let mut low_dims = Vec::new();
         match method {
             Method::Random => {}
             Method::Lhs => {
@@ -156,6 +180,8 @@ impl Sampler {
                 scramble = (0..base_dims)
                     .map(|d| (hash4(seed, TAG_SOBOL_SCRAMBLE, d as u64, 0) >> 32) as u32)
                     .collect();
+                tables = (0..base_dims).map(|d| *sobol_table(d)).collect();
+                low_dims = (0..base_dims).map(|d| hash4_b(d as u64)).collect();
             }
         }
         Ok(Self {
@@ -165,6 +191,9 @@ impl Sampler {
             dims,
             perms,
             scramble,
+            tables,
+            low_head: hash4_head(seed, TAG_SOBOL_LOW_BITS),
+            low_dims,
         })
     }
 
@@ -211,15 +240,43 @@ impl Sampler {
 
     /// Coordinate `dim` of scrambled Sobol point `k`.
     fn sobol_coord(&self, k: usize, dim: usize) -> f64 {
-        let x = sobol_u32(k as u32, dim);
+        self.sobol_coord_mid(k, hash4_mid(self.low_head, k as u64), dim)
+    }
+
+    /// [`sobol_coord`](Self::sobol_coord) given `mid`, the part of the low bits' hash
+    /// that depends on `k` only: the same bits as the XOR of the direction numbers of the
+    /// set bits of `k`, its scramble and
+    /// `hash4(seed, TAG_SOBOL_LOW_BITS, k, dim)`.
+    #[inline]
+    fn sobol_coord_mid(&self, k: usize, mid: u64, dim: usize) -> f64 {
+        let t = &self.tables[dim];
+        let k32 = k as u32;
+        let x = t[0][(k32 & 0xff) as usize]
+            ^ t[1][(k32 >> 8 & 0xff) as usize]
+            ^ t[2][(k32 >> 16 & 0xff) as usize]
+            ^ t[3][(k32 >> 24) as usize];
         let y = nested_uniform_scramble(x, self.scramble[dim]);
-        let low = hash4(self.seed, TAG_SOBOL_LOW_BITS, k as u64, dim as u64) >> 32;
+        let low = hash4_last(mid, self.low_dims[dim]) >> 32;
         open01(((y as u64) << 32) | low)
     }
 
-    /// Plant `k`'s point.
+    /// Plant `k`'s point (the coordinates of [`coord`](Self::coord); a Sobol point's
+    /// index hashed once for all of them).
     pub fn point(&self, k: usize) -> Vec<f64> {
-        (0..self.dims).map(|d| self.coord(k, d)).collect()
+        match self.method {
+            Method::Sobol => {
+                assert!(
+                    k < self.plants,
+                    "plant {k} outside the campaign of {} plants",
+                    self.plants
+                );
+                let mid = hash4_mid(self.low_head, k as u64);
+                (0..self.dims)
+                    .map(|d| self.sobol_coord_mid(k, mid, d))
+                    .collect()
+            }
+            _ => (0..self.dims).map(|d| self.coord(k, d)).collect(),
+        }
     }
 }
 
@@ -280,8 +337,9 @@ fn nested_uniform_scramble(x: u32, seed: u32) -> u32 {
     v.reverse_bits()
 }
 
-/// Unscrambled Sobol point k in dimension `dim` (natural order), as a 32-bit fraction.
-#[inline]
+/// Unscrambled Sobol point k in dimension `dim` (natural order), as a 32-bit fraction
+/// (what the [`SobolTable`]s give; the tests' reference).
+#[cfg(test)]
 fn sobol_u32(k: u32, dim: usize) -> u32 {
     let v = &directions()[dim];
     let mut x = 0u32;
@@ -385,6 +443,36 @@ fn directions() -> &'static [[u32; 32]] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The table lookups and the hash in parts give the bits of the direct definitions:
+    /// the XOR over the set bits of k and `hash4(seed, TAG_SOBOL_LOW_BITS, k, dim)`.
+    #[test]
+    fn sobol_tables_and_split_hash_are_the_direct_formulas() {
+        let s = Sampler::new(Method::Sobol, 7, 1 << 31, 40).unwrap();
+        let mut x = 0x1234_5678_9abc_def1_u64;
+        for i in 0..20_000u64 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let k = if i < 300 {
+                i as usize
+            } else {
+                (x % (1 << 31)) as usize
+            };
+            let p = s.point(k);
+            for d in 0..40 {
+                let y = nested_uniform_scramble(sobol_u32(k as u32, d), s.scramble[d]);
+                let low = hash4(7, TAG_SOBOL_LOW_BITS, k as u64, d as u64) >> 32;
+                let want = open01(((y as u64) << 32) | low);
+                assert_eq!(p[d].to_bits(), want.to_bits(), "plant {k}, dim {d}");
+                assert_eq!(
+                    s.coord(k, d).to_bits(),
+                    want.to_bits(),
+                    "plant {k}, dim {d}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn direction_numbers_are_well_formed() {

@@ -169,7 +169,8 @@ pub fn push_f64(s: &mut String, v: f64) {
     }
     // Ryū writes 10⁻⁵ ≤ |v| < 10⁻⁴ as `0.0000ddd`, Rust's Debug as `d.dde-5`; every other
     // finite value the same way.
-    match body.strip_prefix("0.0000") {
+    let tiny = (1e-5..1e-4).contains(&v.abs());
+    match body.strip_prefix("0.0000").filter(|_| tiny) {
         Some(digits) if !digits.is_empty() => {
             s.push_str(sign);
             let (first, rest) = digits.split_at(1);
@@ -190,7 +191,26 @@ pub fn push_f64(s: &mut String, v: f64) {
 /// k − 1. A necessary condition, true for few values (e.g. large ones with a short binary
 /// fraction); zero is never a tie.
 fn maybe_tie(v: f64, body: &str) -> bool {
-    if v == 0.0 {
+    let bits = v.to_bits();
+    let (exp, frac) = ((bits >> 52) & 0x7ff, bits & ((1 << 52) - 1));
+    let (m, e) = if exp == 0 {
+        (frac, -1074)
+    } else {
+        (frac | 1 << 52, exp as i32 - 1075)
+    };
+    if m == 0 {
+        return false; // zero
+    }
+    let valuation = e + m.trailing_zeros() as i32;
+    // Without parsing: k − 1 < 0 (k ≥ 1 would make v a multiple of 10^k/2 with a lower
+    // valuation than k − 1), and (10 m + 5) · 10^(k−1), at most 18 digits, would be
+    // v = odd · 2^valuation = odd · 5^(−valuation) / 10^(−valuation): a number of more
+    // than 18 digits when 0.69 · (−valuation) plus the odd part's digits exceeds 18.
+    if valuation >= 0 {
+        return false;
+    }
+    let odd_bits = 64 - (m >> m.trailing_zeros()).leading_zeros() as i32;
+    if 0.301 * f64::from(odd_bits - 1) + 0.698 * f64::from(-valuation) > 18.5 {
         return false;
     }
     let (mantissa, exp10) = match body.split_once('e') {
@@ -207,14 +227,7 @@ fn maybe_tie(v: f64, body: &str) -> bool {
         Some((_, frac)) => exp10 - frac.len() as i32,
         None => exp10,
     };
-    let bits = v.to_bits();
-    let (exp, frac) = ((bits >> 52) & 0x7ff, bits & ((1 << 52) - 1));
-    let (m, e) = if exp == 0 {
-        (frac, -1074)
-    } else {
-        (frac | 1 << 52, exp as i32 - 1075)
-    };
-    e + m.trailing_zeros() as i32 == k - 1
+    valuation == k - 1
 }
 
 /// A parsed row.

@@ -16,9 +16,33 @@ pub fn mix64(mut z: u64) -> u64 {
 /// chained, so neighbouring counters give unrelated outputs.
 #[inline]
 pub fn hash4(seed: u64, tag: u64, a: u64, b: u64) -> u64 {
-    let mut h = mix64(seed ^ mix64(tag.wrapping_mul(GOLDEN)));
-    h = mix64(h ^ mix64(a.wrapping_add(GOLDEN)));
-    mix64(h ^ mix64(b.wrapping_add(0x632b_e59b_d9b4_e019)))
+    hash4_last(hash4_mid(hash4_head(seed, tag), a), hash4_b(b))
+}
+
+/// [`hash4`] in parts, for callers that hash many (a, b) of one (seed, tag), or many b of
+/// one a: `hash4(seed, tag, a, b) == hash4_last(hash4_mid(hash4_head(seed, tag), a),
+/// hash4_b(b))`, the same operations.
+#[inline]
+pub fn hash4_head(seed: u64, tag: u64) -> u64 {
+    mix64(seed ^ mix64(tag.wrapping_mul(GOLDEN)))
+}
+
+/// See [`hash4_head`].
+#[inline]
+pub fn hash4_mid(head: u64, a: u64) -> u64 {
+    mix64(head ^ mix64(a.wrapping_add(GOLDEN)))
+}
+
+/// See [`hash4_head`].
+#[inline]
+pub fn hash4_b(b: u64) -> u64 {
+    mix64(b.wrapping_add(0x632b_e59b_d9b4_e019))
+}
+
+/// See [`hash4_head`].
+#[inline]
+pub fn hash4_last(mid: u64, b: u64) -> u64 {
+    mix64(mid ^ b)
 }
 
 /// A number in (0, 1) from (seed, a, b): ((top 52 bits) + 1/2)·2⁻⁵².
