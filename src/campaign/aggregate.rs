@@ -3,18 +3,23 @@
 //!
 //! [`aggregate`] runs in stages:
 //!
-//! 1. **Stream** ([`super::rows`]): the rows are read once, copied into `plants.csv`,
-//!    written into `plants.parquet` (on a thread of its own) and split into one binary
-//!    column file per numeric column, while divergences, passes and the worst plants are
-//!    counted (a run's chunks without parsing text; a shard's rows parsed and checked).
-//! 2. **Statistics and figures**: each metric column, loaded alone from its file, is sorted
-//!    once; its quantiles, histogram and ranks come from that sort ([`column_statistics`],
-//!    columns in parallel as far as [`ranking::AGGREGATE_MEMORY`] allows). Then the Spearman ranking
-//!    of every parameter against every metric from the rank files, one column in memory at a
-//!    time ([`super::ranking`]). Beside these two, when both fit in that memory, the PRCC
-//!    ([`super::analysis::correlations`]). Then every figure in parallel: a scatter plot of
-//!    each metric against its most influential parameter ([`scatter_figures`]) and the
-//!    analyses' figures ([`super::analysis::analyse`]).
+//! 1. **Stream** ([`super::rows`]): the rows are read once, copied into `plants.csv` and
+//!    split into one binary column file per numeric column, while divergences, passes and
+//!    the worst plants are counted (a run's chunks without parsing text; a shard's rows
+//!    parsed and checked, and written into `plants.parquet` on a thread of its own). A
+//!    run's `plants.parquet` is written from its chunks' files by a thread of its own
+//!    beside stage 2 ([`rows::ParquetJob`]).
+//! 2. **Statistics and figures**, as a task graph: each metric column, loaded alone from
+//!    its file, is sorted once; its quantiles, histogram and ranks come from that sort
+//!    ([`column_statistics`], columns in parallel as far as [`ranking::AGGREGATE_MEMORY`]
+//!    allows); then the Spearman ranking of every parameter against every metric from the
+//!    rank files, one column in memory at a time ([`super::ranking`]), beside the
+//!    exceedance figures. Beside these, when both fit in that memory, the PRCC
+//!    ([`super::analysis::correlations`]) followed by what needs only it: the Sobol'
+//!    indices and the scatter-plot matrix ([`super::analysis::design_part`]). Then the
+//!    scatter plots of each metric against its most influential parameter
+//!    ([`scatter_figures`]) beside the tornado charts ([`super::analysis::finish`]). At a
+//!    million plants the same steps one after the other where memory needs it.
 //! 3. **Summary** (`summary.json`) and **report** (`report.html`).
 //!
 //! `plants.parquet` holds the same values as `plants.csv` (read back and compared cell by

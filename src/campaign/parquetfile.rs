@@ -51,6 +51,10 @@ pub const ROW_GROUP: usize = 1 << 16;
 /// The gzip (deflate) level of every page: the fastest; higher levels gain about 1 %.
 pub const GZIP_LEVEL: u32 = 1;
 
+/// Appends numeric column `c`'s values of a row group to the vector given
+/// ([`PlantsParquet::write_columns`]).
+pub type NumberColumn<'a> = dyn FnMut(usize, &mut Vec<f64>) -> Result<(), CampaignError> + 'a;
+
 /// The rows of one row group, column by column, until it is written.
 #[derive(Default)]
 struct Group {
@@ -233,7 +237,7 @@ impl PlantsParquet {
         diverged: Vec<bool>,
         t_diverged: Vec<Option<f64>>,
         pass: Vec<Option<bool>>,
-        number: &mut dyn FnMut(usize, &mut Vec<f64>) -> Result<(), CampaignError>,
+        number: &mut NumberColumn<'_>,
     ) -> Result<(), CampaignError> {
         debug_assert!(self.group.plant.is_empty(), "not mixed with push");
         let mut g = Group {
@@ -258,7 +262,7 @@ impl PlantsParquet {
     fn write_group_with(
         &mut self,
         g: &Group,
-        number: &mut dyn FnMut(usize, &mut Vec<f64>) -> Result<(), CampaignError>,
+        number: &mut NumberColumn<'_>,
     ) -> Result<(), CampaignError> {
         if g.plant.is_empty() {
             return Ok(());
