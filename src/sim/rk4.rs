@@ -156,9 +156,9 @@ pub trait FoldedRhs<T, const N: usize> {
 pub struct Rk4Folded<T, const N: usize> {
     /// The stage sum k1 + 2k2 + 2k3 so far.
     acc: [T; N],
-    /// Stage inputs, alternately written and read (stages 2 and 4 read `xa`, stage 3 `xb`).
-    xa: [T; N],
-    xb: [T; N],
+    /// Stage inputs, alternately written and read (stages 2 and 4 read `xs[0]`, stage 3
+    /// `xs[1]`).
+    xs: [[T; N]; 2],
     /// The derivative's entries outside [`FoldedRhs::folded`].
     k: [T; N],
 }
@@ -167,8 +167,7 @@ impl<T: Real, const N: usize> Default for Rk4Folded<T, N> {
     fn default() -> Self {
         Self {
             acc: [T::zero(); N],
-            xa: [T::zero(); N],
-            xb: [T::zero(); N],
+            xs: [[T::zero(); N]; 2],
             k: [T::zero(); N],
         }
     }
@@ -187,7 +186,7 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
     #[inline(always)]
     pub fn first<F: FoldedRhs<T, N>>(&mut self, f: &F, t: T, h: T, x: &[T; N]) -> F::Out {
         let half = T::c(0.5) * h;
-        let (acc, xa) = (&mut self.acc, &mut self.xa);
+        let (acc, xa) = (&mut self.acc, &mut self.xs[0]);
         let out = f.eval(
             t,
             x,
@@ -200,61 +199,52 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
         );
         for j in outside::<N>(&f.folded()) {
             self.acc[j] = self.k[j];
-            self.xa[j] = stage_input(x[j], half, self.k[j]);
+            self.xs[0][j] = stage_input(x[j], half, self.k[j]);
         }
         out
     }
 
-    /// Stages 2 to 4 of the step [`Rk4Folded::first`] began: `x` becomes x(t + h).
+    /// Stages 2 to 4 of the step [`Rk4Folded::first`] began: `x` becomes x(t + h). The
+    /// three stages are one loop around one evaluation of `f`, so that the right-hand side
+    /// is compiled once here (three inlined copies of it made the lane loop's code, and its
+    /// compile time, three times larger); the stage sum is [`stage_sum`] with weights
+    /// (1, 2), (1, 2), (1, 1), which is [`accumulate`] and then `acc + k4` exactly, and
+    /// [`finish`] forms x(t + h) from it in a last pass: [`combine`]'s result.
     #[inline(always)]
     pub fn rest<F: FoldedRhs<T, N>>(&mut self, f: &F, t: T, h: T, x: &mut [T; N]) {
         let half = T::c(0.5) * h;
         let sixth = h / T::c(6.0);
         let folded = f.folded();
-        {
-            let (acc, xb, x) = (&mut self.acc, &mut self.xb, &*x);
+        let one = T::one();
+        for s in 0..3 {
+            let ts = t + [half, half, h][s];
+            // The next stage's input x + c·k (unused after the last stage).
+            let c = [half, h, h][s];
+            let b = [T::c(2.0), T::c(2.0), one][s];
+            let [xa, xb] = &mut self.xs;
+            let (input, next) = if s % 2 == 0 {
+                (&*xa, &mut *xb)
+            } else {
+                (&*xb, &mut *xa)
+            };
+            let (acc, xr) = (&mut self.acc, &*x);
             f.eval(
-                t + half,
-                &self.xa,
+                ts,
+                input,
                 &mut self.k,
                 #[inline(always)]
                 |j, v| {
-                    acc[j] = accumulate(acc[j], v);
-                    xb[j] = stage_input(x[j], half, v);
+                    acc[j] = stage_sum(acc[j], one, b, v);
+                    next[j] = stage_input(xr[j], c, v);
                 },
             );
             for j in outside::<N>(&folded) {
-                acc[j] = accumulate(acc[j], self.k[j]);
-                xb[j] = stage_input(x[j], half, self.k[j]);
+                acc[j] = stage_sum(acc[j], one, b, self.k[j]);
+                next[j] = stage_input(xr[j], c, self.k[j]);
             }
         }
-        {
-            let (acc, xa, x) = (&mut self.acc, &mut self.xa, &*x);
-            f.eval(
-                t + half,
-                &self.xb,
-                &mut self.k,
-                #[inline(always)]
-                |j, v| {
-                    acc[j] = accumulate(acc[j], v);
-                    xa[j] = stage_input(x[j], h, v);
-                },
-            );
-            for j in outside::<N>(&folded) {
-                acc[j] = accumulate(acc[j], self.k[j]);
-                xa[j] = stage_input(x[j], h, self.k[j]);
-            }
-        }
-        let acc = &self.acc;
-        f.eval(
-            t + h,
-            &self.xa,
-            &mut self.k,
-            #[inline(always)]
-            |j, v| x[j] = combine(x[j], sixth, acc[j], v),
-        );
-        for j in outside::<N>(&folded) {
-            x[j] = combine(x[j], sixth, acc[j], self.k[j]);
+        for (xj, &a) in x.iter_mut().zip(self.acc.iter()) {
+            *xj = finish(*xj, sixth, a);
         }
     }
 }
