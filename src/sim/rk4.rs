@@ -81,8 +81,9 @@ impl<T: Real, const N: usize> Rk4Scratch<T, N> {
 }
 
 /// The work arrays of one RK4 step that accumulates the stages in the caller's `k1`, which it
-/// consumes ([`Rk4Scratch`] is this with a copy of `k1`); one array less to stream through
-/// the cache matters when each state entry is a vector of plants (`crate::sim::lanes`).
+/// consumes ([`Rk4Scratch`] is this with a copy of `k1`). The lane path uses [`Rk4Folded`],
+/// the same arithmetic without a derivative array for the folded entries; the tests compare
+/// the two bit for bit.
 pub struct Rk4InPlace<T, const N: usize> {
     k: [T; N],
     xs: [T; N],
