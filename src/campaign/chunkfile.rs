@@ -72,16 +72,11 @@ pub struct Chunk<'a> {
 impl<'a> Chunk<'a> {
     /// Checks the header and size for `rows` plants of `cols` columns.
     pub fn parse(bytes: &'a [u8], rows: usize, cols: usize) -> Option<Chunk<'a>> {
-        let word = |i: usize| {
-            bytes
-                .get(8 + 8 * i..16 + 8 * i)
-                .map(|w| u64::from_le_bytes(w.try_into().expect("8 bytes")))
-        };
-        (bytes.len() == size(rows, cols)
-            && &bytes[..8] == MAGIC
-            && word(0) == Some(rows as u64)
-            && word(1) == Some(cols as u64))
-        .then_some(Chunk { bytes, rows, cols })
+        (bytes.len() == size(rows, cols) && header_matches(bytes, rows, cols)).then_some(Chunk {
+            bytes,
+            rows,
+            cols,
+        })
     }
 
     /// Column `c`'s values as little-endian bytes.
@@ -118,6 +113,18 @@ impl<'a> Chunk<'a> {
     }
 }
 
+/// Whether `head` (a chunk's bytes from the start, at least its header) has the magic and
+/// names `rows` plants of `cols` columns.
+fn header_matches(head: &[u8], rows: usize, cols: usize) -> bool {
+    let word = |i: usize| {
+        head.get(8 + 8 * i..16 + 8 * i)
+            .map(|w| u64::from_le_bytes(w.try_into().expect("8 bytes")))
+    };
+    head.get(..8) == Some(&MAGIC[..])
+        && word(0) == Some(rows as u64)
+        && word(1) == Some(cols as u64)
+}
+
 fn flag_diverged(f: u8) -> bool {
     f & 1 != 0
 }
@@ -145,10 +152,7 @@ impl ChunkFile {
         }
         let mut head = [0u8; HEADER];
         file.read_exact_at(&mut head, 0)?;
-        let word =
-            |i: usize| u64::from_le_bytes(head[8 + 8 * i..16 + 8 * i].try_into().expect("8 bytes"));
-        let ok = &head[..8] == MAGIC && word(0) == rows as u64 && word(1) == cols as u64;
-        Ok(ok.then_some(ChunkFile { file, rows, cols }))
+        Ok(header_matches(&head, rows, cols).then_some(ChunkFile { file, rows, cols }))
     }
 
     /// Appends column `c`'s values of rows `r` to `out`; only those of the rows `keep`
