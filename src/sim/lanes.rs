@@ -78,9 +78,9 @@ struct Pack<L> {
     h: L,
     /// Step index n per lane (integer-valued).
     n: L,
-    x: [L; STATE_LEN],
     mu: [L; MEM_LEN],
-    /// The RK4 step under way: its first stage is the sample's right-hand side.
+    /// The state x (`rk.x()`) and the RK4 step under way: its first stage is the sample's
+    /// right-hand side.
     rk: Rk4Folded<L, STATE_LEN>,
     /// The initial state of every lane's plant (valid after [`Dispatch::initial`]).
     x0: [L; STATE_LEN],
@@ -102,11 +102,12 @@ fn top<L: Lanes>(pk: &mut Pack<L>) -> Sampled<L> {
         cl: &pk.cl,
         mu: &pk.mu,
     };
-    let out = pk.rk.first(&f, t, pk.h, &pk.x);
+    let out = pk.rk.first(&f, t, pk.h);
+    let x = pk.rk.x();
     Sampled {
-        e: std::array::from_fn(|i| pk.x[OFF_Q + i] - out.reference.q[i]),
+        e: std::array::from_fn(|i| x[OFF_Q + i] - out.reference.q[i]),
         u: out.ctrl.u,
-        i: std::array::from_fn(|j| pk.x[OFF_I + j]),
+        i: std::array::from_fn(|j| x[OFF_I + j]),
     }
 }
 
@@ -123,14 +124,11 @@ macro_rules! advance {
             cl: &pk.cl,
             mu: &pk.mu,
         };
-        pk.rk.rest(&f, t, pk.h, &mut pk.x);
-        pk.cl.update_memory(&pk.x, &mut pk.mu);
+        pk.rk.rest(&f, t, pk.h);
+        let x = pk.rk.x();
+        pk.cl.update_memory(x, &mut pk.mu);
         pk.n += L::one();
-        L::insane(
-            &pk.x[..OFF_WR],
-            &[&pk.x[OFF_WR..], &pk.mu[..]],
-            DIVERGENCE_BOUND,
-        )
+        L::insane(&x[..OFF_WR], &[&x[OFF_WR..], &pk.mu[..]], DIVERGENCE_BOUND)
     }};
 }
 
@@ -272,7 +270,6 @@ impl<L: Lanes> Pack<L> {
             cl: ClosedLoop::zeroed(n_dist),
             h: L::zero(),
             n: L::zero(),
-            x: [L::zero(); STATE_LEN],
             mu: [L::zero(); MEM_LEN],
             rk: Rk4Folded::default(),
             x0: [L::zero(); STATE_LEN],
@@ -296,7 +293,7 @@ impl<L: Lanes> Pack<L> {
     /// Puts the initial state of lane j's plant (from `x0`, `mu0`), dt and n = 0 into
     /// lane j.
     fn restart(&mut self, j: usize, dt: f64) {
-        for (v, x) in self.x.iter_mut().zip(&self.x0) {
+        for (v, x) in self.rk.x_mut().iter_mut().zip(&self.x0) {
             v.set_lane(j, x.lane(j));
         }
         for (v, m) in self.mu.iter_mut().zip(&self.mu0) {
@@ -313,7 +310,7 @@ impl<L: Lanes> Pack<L> {
                 x.set_lane(to, x.lane(from));
             }
         });
-        for v in self.x.iter_mut().chain(self.mu.iter_mut()) {
+        for v in self.rk.x_mut().iter_mut().chain(self.mu.iter_mut()) {
             v.set_lane(to, v.lane(from));
         }
         self.h.set_lane(to, self.h.lane(from));
@@ -330,12 +327,13 @@ impl<L: Lanes> Pack<L> {
         t_div: Option<f64>,
         state: bool,
     ) -> RunOutput {
-        let g_hat_end = std::array::from_fn(|i| self.x[OFF_GHAT + i].lane(j));
+        let x = self.rk.x();
+        let g_hat_end = std::array::from_fn(|i| x[OFF_GHAT + i].lane(j));
         RunOutput {
             metrics: acc.finish(g_hat_end, steps, t_div),
             trace: Vec::new(),
             final_state: if state {
-                self.x.iter().map(|v| v.lane(j)).collect()
+                x.iter().map(|v| v.lane(j)).collect()
             } else {
                 Vec::new()
             },

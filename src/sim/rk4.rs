@@ -154,12 +154,19 @@ pub trait FoldedRhs<T, const N: usize> {
 ///
 /// The arithmetic is [`Rk4InPlace`]'s, operation for operation: the same results bit for
 /// bit (`tests`).
+///
+/// The integrator holds the state itself ([`Rk4Folded::x`]), in one of three buffers that
+/// take turns as the state and the two stage inputs: the last stage writes x(t + h) into
+/// the buffer it would have written the next stage input to, so that no separate pass over
+/// the state forms x + h/6 · (k1 + 2k2 + 2k3 + k4) after it.
 pub struct Rk4Folded<T, const N: usize> {
     /// The stage sum k1 + 2k2 + 2k3 so far.
     acc: [T; N],
-    /// Stage inputs, alternately written and read (stages 2 and 4 read `xs[0]`, stage 3
-    /// `xs[1]`).
-    xs: [[T; N]; 2],
+    /// `bufs[cur]` is the state; the other two the stage inputs, alternately written and
+    /// read.
+    bufs: [[T; N]; 3],
+    /// Which of `bufs` is the state.
+    cur: usize,
     /// The derivative's entries outside [`FoldedRhs::folded`].
     k: [T; N],
 }
@@ -168,7 +175,8 @@ impl<T: Real, const N: usize> Default for Rk4Folded<T, N> {
     fn default() -> Self {
         Self {
             acc: [T::zero(); N],
-            xs: [[T::zero(); N]; 2],
+            bufs: [[T::zero(); N]; 3],
+            cur: 0,
             k: [T::zero(); N],
         }
     }
@@ -180,14 +188,40 @@ fn outside<const N: usize>(r: &std::ops::Range<usize>) -> impl Iterator<Item = u
     (0..r.start).chain(r.end..N)
 }
 
+/// Buffer `w` of `b` to write, and the two others in index order to read.
+#[inline(always)]
+fn write_and_read<A>(b: &mut [A; 3], w: usize) -> (&mut A, [&A; 2]) {
+    let [p, q, r] = b;
+    match w {
+        0 => (p, [q, r]),
+        1 => (q, [p, r]),
+        _ => (r, [p, q]),
+    }
+}
+
 impl<T: Real, const N: usize> Rk4Folded<T, N> {
+    /// The state.
+    #[inline(always)]
+    pub fn x(&self) -> &[T; N] {
+        &self.bufs[self.cur]
+    }
+
+    /// The state, to set.
+    #[inline(always)]
+    pub fn x_mut(&mut self) -> &mut [T; N] {
+        &mut self.bufs[self.cur]
+    }
+
     /// The first stage of a step of `h` from (t, x): k1 = f(t, x), folded into the stage sum
     /// and the second stage's input. Returns the evaluation's by-product (the sample at t).
     /// [`Rk4Folded::rest`] completes the step; calling this again before it starts over.
     #[inline(always)]
-    pub fn first<F: FoldedRhs<T, N>>(&mut self, f: &F, t: T, h: T, x: &[T; N]) -> F::Out {
+    pub fn first<F: FoldedRhs<T, N>>(&mut self, f: &F, t: T, h: T) -> F::Out {
         let half = T::c(0.5) * h;
-        let (acc, xa) = (&mut self.acc, &mut self.xs[0]);
+        let cur = self.cur;
+        let (xa, [r0, r1]) = write_and_read(&mut self.bufs, (cur + 1) % 3);
+        let x = if cur < (cur + 2) % 3 { r0 } else { r1 };
+        let acc = &mut self.acc;
         let out = f.eval(
             t,
             x,
@@ -200,53 +234,56 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
         );
         for j in outside::<N>(&f.folded()) {
             self.acc[j] = self.k[j];
-            self.xs[0][j] = stage_input(x[j], half, self.k[j]);
+            xa[j] = stage_input(x[j], half, self.k[j]);
         }
         out
     }
 
-    /// Stages 2 to 4 of the step [`Rk4Folded::first`] began: `x` becomes x(t + h). The
-    /// three stages are one loop around one evaluation of `f`, so that the right-hand side
-    /// is compiled once here (three inlined copies of it made the lane loop's code, and its
-    /// compile time, three times larger); the stage sum is [`stage_sum`] with weights
-    /// (1, 2), (1, 2), (1, 1), which is [`accumulate`] and then `acc + k4` exactly, and
-    /// [`finish`] forms x(t + h) from it in a last pass: [`combine`]'s result.
+    /// Stages 2 to 4 of the step [`Rk4Folded::first`] began: the state becomes x(t + h).
+    /// The three stages are one loop around one evaluation of `f`, so that the right-hand
+    /// side is compiled once here (three inlined copies of it made the lane loop's code, and
+    /// its compile time, three times larger); the stage sum is [`stage_sum`] with weights
+    /// (1, 2), (1, 2), (1, 1), which is [`accumulate`] and then `acc + k4` exactly, and the
+    /// last stage writes [`finish`] of it, [`combine`]'s result, where the others write the
+    /// next stage input: both are x + c·v, with (c, v) = (h/6, the sum) at the last stage
+    /// and (the stage's step, k) before it, chosen by a select that is the same in every
+    /// lane.
     #[inline(always)]
-    pub fn rest<F: FoldedRhs<T, N>>(&mut self, f: &F, t: T, h: T, x: &mut [T; N]) {
+    pub fn rest<F: FoldedRhs<T, N>>(&mut self, f: &F, t: T, h: T) {
         let half = T::c(0.5) * h;
         let sixth = h / T::c(6.0);
         let folded = f.folded();
         let one = T::one();
+        let cur = self.cur;
+        let (ia, ib) = ((cur + 1) % 3, (cur + 2) % 3);
         for s in 0..3 {
             let ts = t + [half, half, h][s];
-            // The next stage's input x + c·k (unused after the last stage).
-            let c = [half, h, h][s];
+            // The next stage's input x + c·k, or at the last stage x + h/6 · sum.
+            let c = [half, h, sixth][s];
             let b = [T::c(2.0), T::c(2.0), one][s];
-            let [xa, xb] = &mut self.xs;
-            let (input, next) = if s % 2 == 0 {
-                (&*xa, &mut *xb)
-            } else {
-                (&*xb, &mut *xa)
-            };
-            let (acc, xr) = (&mut self.acc, &*x);
+            let last = T::c([0.0, 0.0, 1.0][s]).gt(T::zero());
+            let (read, write) = if s % 2 == 0 { (ia, ib) } else { (ib, ia) };
+            let (next, [r0, r1]) = write_and_read(&mut self.bufs, write);
+            let (input, xr) = if read < cur { (r0, r1) } else { (r1, r0) };
+            let acc = &mut self.acc;
             f.eval(
                 ts,
                 input,
                 &mut self.k,
                 #[inline(always)]
                 |j, v| {
-                    acc[j] = stage_sum(acc[j], one, b, v);
-                    next[j] = stage_input(xr[j], c, v);
+                    let a = stage_sum(acc[j], one, b, v);
+                    acc[j] = a;
+                    next[j] = stage_input(xr[j], c, T::select(last, a, v));
                 },
             );
             for j in outside::<N>(&folded) {
-                acc[j] = stage_sum(acc[j], one, b, self.k[j]);
-                next[j] = stage_input(xr[j], c, self.k[j]);
+                let a = stage_sum(acc[j], one, b, self.k[j]);
+                acc[j] = a;
+                next[j] = stage_input(xr[j], c, T::select(last, a, self.k[j]));
             }
         }
-        for (xj, &a) in x.iter_mut().zip(self.acc.iter()) {
-            *xj = finish(*xj, sixth, a);
-        }
+        self.cur = ib;
     }
 }
 
@@ -317,19 +354,21 @@ mod tests {
         let mut b = a;
         let mut plain = Rk4InPlace::<T, 3>::default();
         let mut folded = Rk4Folded::<T, 3>::default();
+        *folded.x_mut() = b;
         let h = T::c(1e-2);
         for n in 0..200 {
             let t = T::c(n as f64) * h;
             let mut k1 = [T::zero(); 3];
             f(t, &a, &mut k1);
             plain.step(&mut |t, x, dx| f(t, x, dx), t, h, &mut a, &mut k1);
-            let out = folded.first(&Folded, t, h, &b);
+            let out = folded.first(&Folded, t, h);
             assert_eq!(out, {
                 let mut d = [T::zero(); 3];
                 f(t, &b, &mut d);
                 d[0]
             });
-            folded.rest(&Folded, t, h, &mut b);
+            folded.rest(&Folded, t, h);
+            b = *folded.x();
             assert_eq!(a, b, "step {n}: Rk4InPlace {a:?}, Rk4Folded {b:?}");
         }
     }
