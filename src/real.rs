@@ -124,6 +124,24 @@ pub fn array_of<U: Copy, const N: usize>(mut f: impl FnMut(usize) -> U) -> [U; N
     unsafe { a.assume_init() }
 }
 
+/// [`array_of`] written in place into `slot` and returned by reference: returning an array
+/// of `N` structs of vectors by value copies its kilobytes (a `memcpy` in the lane loop's
+/// networks, a few percent of it).
+#[inline(always)]
+pub fn array_in<U: Copy, const N: usize>(
+    slot: &mut std::mem::MaybeUninit<[U; N]>,
+    mut f: impl FnMut(usize) -> U,
+) -> &[U; N] {
+    let p = slot.as_mut_ptr().cast::<U>();
+    for i in 0..N {
+        // SAFETY: i < N, so the write stays inside the array. `U: Copy` has no drop, so a
+        // panic in `f` leaves nothing to drop in the partly written array.
+        unsafe { p.add(i).write(f(i)) };
+    }
+    // SAFETY: the loop wrote all N elements.
+    unsafe { slot.assume_init_ref() }
+}
+
 /// One plant's floating-point scalar: `f32` or `f64`, with what the run loop needs
 /// beyond [`Real`] (widening, finiteness, step times).
 pub trait Scalar: Real<Mask = bool> + PartialOrd {

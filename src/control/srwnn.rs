@@ -154,9 +154,11 @@ pub fn output_theta_with<T: Real, const N: usize>(
     x: &[T; N],
     mut put: impl FnMut(usize, T),
 ) -> T {
-    // `array_of` rather than `std::array::from_fn`, which may stay an out-of-line call
+    // `array_in` rather than `std::array::from_fn`, which may stay an out-of-line call
     // compiled for the baseline instruction set inside a SIMD-compiled lane loop.
-    let f: [SlotFwd<T>; N] = crate::real::array_of(
+    let mut f_slot = std::mem::MaybeUninit::uninit();
+    let f: &[SlotFwd<T>; N] = crate::real::array_in(
+        &mut f_slot,
         #[inline(always)]
         |k| {
             slot_forward(
