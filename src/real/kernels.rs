@@ -6,7 +6,8 @@
 //! used, so every lane of a vector equals the scalar result on its own argument: this is
 //! what lets `replay` reproduce a campaign's metrics exactly. The scalar `f64` path uses
 //! [`exp`]; the lane types (and [`super::scalar::LaneF64`]) use [`exp_fma`], the same reduction and
-//! polynomial with fused multiply-adds (about half the operations).
+//! polynomial with fused multiply-adds (about half the operations), which gives 0 rather than
+//! a subnormal number below ≈ −708.05.
 //!
 //! - `exp`: x = k ln2 + r with Cody–Waite reduction (ln2 in two parts, the first with 32
 //!   significant bits so that k·ln2_hi is exact), e^r = 1 + r + r²P(r) with P a degree-10
@@ -121,9 +122,11 @@ pub fn exp<T: KernelReal>(x: T) -> T {
 
 /// e^x for the lane types: [`exp`]'s reduction and polynomial, evaluated with fused
 /// multiply-adds ([`KernelReal::mul_add`]), and 2^k applied as one factor unless some lane
-/// needs [`exp`]'s two (results near or beyond the range of normal numbers). About half the
-/// operations of [`exp`], also within 1 ulp of the correctly rounded result (`tests`), but
-/// not bit-identical to it: the scalar `f64` path keeps [`exp`].
+/// needs [`exp`]'s two (results near f64::MAX or beyond). About half the operations of
+/// [`exp`], also within 1 ulp of the correctly rounded result (`tests`), but not
+/// bit-identical to it: the scalar `f64` path keeps [`exp`]. Unlike [`exp`] it has no
+/// gradual underflow: below [`EXP_FMA_FLUSH`] (≈ −708.05, results below 1.6·10⁻³⁰⁸) it is 0,
+/// so that the lanes never compute a subnormal number.
 #[inline(always)]
 pub fn exp_fma<T: KernelReal>(x: T) -> T {
     let x = T::select(x.gt(T::c(EXP_HI)), T::c(EXP_HI), x);
@@ -146,17 +149,30 @@ pub fn exp_fma<T: KernelReal>(x: T) -> T {
     let b2 = c(10).mul_add(r2, a4);
     let p = b2.mul_add(r8, b1.mul_add(r4, b0));
     let y = T::one() + r2.mul_add(p, r);
-    // One factor 2^k is exact and normal for k in [−1022, 1023]; y·2^k then rounds once,
-    // as y·2^k1·2^k2 does.
-    let wide = k.lt(T::c(-1022.0)) | k.gt(T::c(1023.0));
-    if T::any(wide) {
+    // Below k = −1021, y·2^k (y ≥ 1/√2) could be subnormal: such lanes give 0, and their k
+    // is replaced so that no lane computes a subnormal (on x86 every operation with a
+    // subnormal result takes a microcode assist of about a hundred cycles, for the whole
+    // vector; a plant's first steps, where network inputs are large, met them often).
+    let tiny = k.lt(T::c(EXP_FMA_K_MIN));
+    let k = T::select(tiny, T::zero(), k);
+    // One factor 2^k is exact and normal for k in [−1021, 1023]; y·2^k then rounds once,
+    // as y·2^k1·2^k2 does (k = 1024, 1025: results near or beyond f64::MAX).
+    let e = if T::any(k.gt(T::c(1023.0))) {
         let k1 = round_int(k * T::c(0.5));
         let k2 = k - k1;
         y * T::pow2i(k1) * T::pow2i(k2)
     } else {
         y * T::pow2i(k)
-    }
+    };
+    T::select(tiny, T::zero(), e)
 }
+
+/// The smallest k = round(x/ln 2) for which [`exp_fma`] gives y·2^k; below it, 0.
+const EXP_FMA_K_MIN: f64 = -1021.0;
+
+/// [`exp_fma`] is 0 below this argument (k = round(x/ln 2) < −1021, i.e. x < −1021.5 ln 2,
+/// where e^x < 1.6·10⁻³⁰⁸ is at most 1.4 times the smallest normal number).
+pub const EXP_FMA_FLUSH: f64 = (EXP_FMA_K_MIN - 0.5) * std::f64::consts::LN_2;
 
 const INV_PIO2: f64 = f64::from_bits(0x3fe4_5f30_6dc9_c883);
 const PIO2_1: f64 = f64::from_bits(0x3ff9_21fb_5440_0000);
@@ -322,11 +338,19 @@ mod tests {
     }
 
     /// What every exp kernel must give: within 1 ulp of the standard library over random
-    /// arguments (`samples` from each range, seeded by `seed`) and in gradual underflow,
-    /// and the exact special values.
-    fn assert_exp_kernel(name: &str, f: fn(f64) -> f64, seed: u64, samples: usize) {
+    /// arguments (`samples` from each range, seeded by `seed`) and the exact special values;
+    /// then, with `flush` None, gradual underflow (subnormal results within 1 ulp too), or
+    /// with `flush` Some(x₀), 0 below x₀ and within 1 ulp above it.
+    fn assert_exp_kernel(
+        name: &str,
+        f: fn(f64) -> f64,
+        seed: u64,
+        samples: usize,
+        flush: Option<f64>,
+    ) {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
-        for (lo, hi) in [(-745.0, 709.7), (-1.0, 1.0), (-40.0, 0.0), (-1e-8, 1e-8)] {
+        let lowest = flush.map_or(-745.0, |x0| x0 + 1e-9);
+        for (lo, hi) in [(lowest, 709.7), (-1.0, 1.0), (-40.0, 0.0), (-1e-8, 1e-8)] {
             let (w, at, same) = worst(f, f64::exp, samples, &mut || rng.gen_range(lo..hi));
             eprintln!("{name} on [{lo}, {hi}]: worst {w} ulp at {at:e}, {same:.4} identical");
             assert!(w <= 1, "{name}({at:e}): {w} ulp from the standard library");
@@ -343,26 +367,44 @@ mod tests {
             assert_eq!(f(x), want, "{name}({x})");
         }
         assert!(f(f64::NAN).is_nan(), "{name}(NaN)");
-        // Gradual underflow: subnormal results agree with the standard library.
-        for x in [-708.5, -710.0, -720.3, -744.0, -745.1, 709.78] {
+        let within = |x: f64| {
             let (a, b) = (f(x), f64::exp(x));
             assert!(
                 ulps(a, b) <= 1,
                 "{name}({x}) = {a:e}, standard library {b:e}"
             );
+        };
+        within(709.78);
+        match flush {
+            // Gradual underflow: subnormal results agree with the standard library.
+            None => [-708.5, -710.0, -720.3, -744.0, -745.1]
+                .into_iter()
+                .for_each(within),
+            Some(x0) => {
+                for x in [x0 - 1e-9, x0 - 0.4, -710.0, -720.3, -744.0, -745.1] {
+                    assert_eq!(f(x), 0.0, "{name}({x}), below the flush at {x0}");
+                }
+                [x0 + 1e-9, x0 + 0.3, -707.0, -700.0]
+                    .into_iter()
+                    .for_each(within);
+                assert!(
+                    f(x0 + 1e-9) >= f64::MIN_POSITIVE,
+                    "{name} above the flush is normal"
+                );
+            }
         }
     }
 
     #[test]
     fn exp_within_one_ulp() {
-        assert_exp_kernel("exp", exp::<f64>, 1, 400_000);
+        assert_exp_kernel("exp", exp::<f64>, 1, 400_000, None);
         assert!(ulps(exp::<f64>(1.0), std::f64::consts::E) <= 1);
         assert_eq!(exp::<f64>(709.78), f64::exp(709.78));
     }
 
     #[test]
     fn exp_fma_within_one_ulp() {
-        assert_exp_kernel("exp_fma", exp_fma::<f64>, 3, 200_000);
+        assert_exp_kernel("exp_fma", exp_fma::<f64>, 3, 200_000, Some(EXP_FMA_FLUSH));
     }
 
     #[test]
