@@ -253,22 +253,36 @@ fn adaptive_simulate_writes_evolving_networks_and_the_library_metrics() {
             "{name} does not evolve: start {first}, max change {max_change:e}"
         );
     }
-    // metrics.json equals the library's f64 run.
+    // metrics.json equals the library's run in the CPU backend's arithmetic (the lanes' on
+    // a processor where the lane path is the default, `LaneF64`; else f64), and the f64
+    // reference within the lane path's bound.
     let scn = edfj_mc::scenario::load_file(Path::new("scenarios/adaptive.toml"), &[]).unwrap();
-    let lib = edfj_mc::sim::run::simulate::<f64>(&scn.run, None).metrics;
+    let reference = edfj_mc::sim::run::simulate::<f64>(&scn.run, None).metrics;
+    let lanes_default = {
+        use edfj_mc::sim::lanes::{Isa, LaneConfig};
+        LaneConfig::auto().isa != Isa::Portable
+    };
+    let lib = if lanes_default {
+        edfj_mc::sim::lanes::simulate_lane_arithmetic(&scn.run, None).metrics
+    } else {
+        reference.clone()
+    };
     let json: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
+    /// The lane path's bound against the f64 reference (tests/lanes.rs).
+    const REL: f64 = 1e-9;
     for j in 0..3 {
-        assert_eq!(
-            json["e_rms"][j].as_f64().unwrap(),
-            lib.e_rms[j],
-            "e_rms[{j}]"
-        );
-        assert_eq!(
-            json["u_max"][j].as_f64().unwrap(),
-            lib.u_max[j],
-            "u_max[{j}]"
-        );
+        for (name, want, f64_ref) in [
+            ("e_rms", lib.e_rms[j], reference.e_rms[j]),
+            ("u_max", lib.u_max[j], reference.u_max[j]),
+        ] {
+            let got = json[name][j].as_f64().unwrap();
+            assert_eq!(got, want, "{name}[{j}] (lane arithmetic: {lanes_default})");
+            assert!(
+                (got - f64_ref).abs() <= REL * f64_ref.abs(),
+                "{name}[{j}]: {got} against the f64 reference {f64_ref}"
+            );
+        }
     }
     assert_eq!(json["diverged"], serde_json::Value::Bool(false));
 }
