@@ -112,15 +112,10 @@ pub fn array<T: Real, const N: usize>(f: impl FnMut(usize) -> T) -> [T; N] {
 /// zero first: for a vector of plants an array of `N` structs is kilobytes, and the
 /// compiler does not remove the dead `memset` (it was ≈ 7 % of the lane loop).
 #[inline(always)]
-pub fn array_of<U: Copy, const N: usize>(mut f: impl FnMut(usize) -> U) -> [U; N] {
+pub fn array_of<U: Copy, const N: usize>(f: impl FnMut(usize) -> U) -> [U; N] {
     let mut a = std::mem::MaybeUninit::<[U; N]>::uninit();
-    let p = a.as_mut_ptr().cast::<U>();
-    for i in 0..N {
-        // SAFETY: i < N, so the write stays inside the array. `U: Copy` has no drop, so a
-        // panic in `f` leaves nothing to drop in the partly written array.
-        unsafe { p.add(i).write(f(i)) };
-    }
-    // SAFETY: the loop wrote all N elements.
+    array_in(&mut a, f);
+    // SAFETY: `array_in` wrote all N elements.
     unsafe { a.assume_init() }
 }
 

@@ -253,20 +253,15 @@ fn adaptive_simulate_writes_evolving_networks_and_the_library_metrics() {
             "{name} does not evolve: start {first}, max change {max_change:e}"
         );
     }
-    // metrics.json equals the library's run in the CPU backend's arithmetic (the lanes' on
-    // a processor where the lane path is the default, `LaneF64`; else f64), and the f64
-    // reference within the lane path's bound.
+    // metrics.json equals the library's CPU backend run of the plant (in the lanes'
+    // arithmetic where the lane path is the default), and the f64 reference within the lane
+    // path's bound.
     let scn = edfj_mc::scenario::load_file(Path::new("scenarios/adaptive.toml"), &[]).unwrap();
     let reference = edfj_mc::sim::run::simulate::<f64>(&scn.run, None).metrics;
-    let lanes_default = {
-        use edfj_mc::sim::lanes::{Isa, LaneConfig};
-        LaneConfig::auto().isa != Isa::Portable
-    };
-    let lib = if lanes_default {
-        edfj_mc::sim::lanes::simulate_lane_arithmetic(&scn.run, None).metrics
-    } else {
-        reference.clone()
-    };
+    use edfj_mc::backend::{cpu::CpuBackend, Backend, Precision};
+    let backend = CpuBackend::new(Precision::F64, 1).unwrap();
+    let lib = backend.simulate_traced(&scn.run, 10).unwrap().metrics;
+    let lanes = backend.lanes();
     let json: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
     /// The lane path's bound against the f64 reference (tests/lanes.rs).
@@ -277,7 +272,7 @@ fn adaptive_simulate_writes_evolving_networks_and_the_library_metrics() {
             ("u_max", lib.u_max[j], reference.u_max[j]),
         ] {
             let got = json[name][j].as_f64().unwrap();
-            assert_eq!(got, want, "{name}[{j}] (lane arithmetic: {lanes_default})");
+            assert_eq!(got, want, "{name}[{j}] (CPU backend, {lanes} lanes)");
             assert!(
                 (got - f64_ref).abs() <= REL * f64_ref.abs(),
                 "{name}[{j}]: {got} against the f64 reference {f64_ref}"
