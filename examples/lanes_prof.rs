@@ -1,6 +1,7 @@
-//! Throughput per CPU-second of the scalar f64 path and of each lane configuration this
-//! processor runs, on one thread (paper scenario): `cargo run --release --example lanes_prof
-//! [STEPS] [REPEATS] [FILTER]`, e.g. `2000 5 AVX-512`. CPU time (CLOCK_PROCESS_CPUTIME_ID)
+//! Throughput per CPU-second of the scalar f64 and f32 paths and of each lane configuration
+//! this processor runs, on one thread (paper scenario): `cargo run --release --example
+//! lanes_prof [STEPS] [REPEATS] [FILTER]`, e.g. `2000 5 AVX-512` (the f32 lanes are named
+//! `8xAVX2-f32` and `8xportable-f32`). CPU time (CLOCK_PROCESS_CPUTIME_ID)
 //! rather than wall time, so that it stays meaningful on a shared machine; also the target
 //! for `perf record`.
 //!
@@ -10,7 +11,7 @@
 //! of it after the steps themselves (priced at the long-run cost per plant-step).
 
 use edfj_mc::scenario::{load_str, PAPER_TOML};
-use edfj_mc::sim::lanes::{run_worker, simulate_lanes, Isa, LaneConfig};
+use edfj_mc::sim::lanes::{run_worker, simulate_lanes, Isa, LaneConfig, Precision};
 use std::sync::atomic::AtomicUsize;
 #[repr(C)]
 struct Timespec {
@@ -79,20 +80,29 @@ fn main() {
     p.simulation.t_end = steps as f64 * p.simulation.dt;
     p.simulation.t_settle = 0.0;
     let cfgs: Vec<(String, LaneConfig)> = [
-        (8, Isa::Avx512),
-        (4, Isa::Avx2),
-        (8, Isa::Avx2),
-        (4, Isa::Portable),
+        (8, Isa::Avx512, Precision::F64),
+        (4, Isa::Avx2, Precision::F64),
+        (8, Isa::Avx2, Precision::F64),
+        (4, Isa::Portable, Precision::F64),
+        (8, Isa::Avx2, Precision::F32),
+        (8, Isa::Portable, Precision::F32),
     ]
     .iter()
-    .filter_map(|&(l, i)| LaneConfig::with_isa(l, i).map(|c| (format!("{l}x{}", i.name()), c)))
+    .filter_map(|&(l, i, pr)| {
+        let suffix = if pr == Precision::F32 { "-f32" } else { "" };
+        LaneConfig::with_isa_in(l, i, pr).map(|c| (format!("{l}x{}{suffix}", i.name()), c))
+    })
     .filter(|(n, _)| only.as_ref().is_none_or(|o| n.contains(o.as_str())))
     .collect();
     let mut best = vec![0.0f64; cfgs.len() + 1];
+    let mut best_f32 = 0.0f64;
     for _ in 0..reps {
         let t = Instant::now();
         edfj_mc::sim::run::simulate::<f64>(&p, None);
         best[0] = best[0].max(steps as f64 / t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        edfj_mc::sim::run::simulate::<f32>(&p, None);
+        best_f32 = best_f32.max(steps as f64 / t.elapsed().as_secs_f64());
         for (i, (_, c)) in cfgs.iter().enumerate() {
             let plants = vec![p.clone(); c.lanes];
             let t = Instant::now();
@@ -100,7 +110,7 @@ fn main() {
             best[i + 1] = best[i + 1].max((c.lanes * steps) as f64 / t.elapsed().as_secs_f64());
         }
     }
-    print!("scalar {:.0}", best[0]);
+    print!("scalar {:.0}  scalar-f32 {best_f32:.0}", best[0]);
     for (i, (n, _)) in cfgs.iter().enumerate() {
         print!("  {n} {:.0} ({:.2}x)", best[i + 1], best[i + 1] / best[0]);
     }

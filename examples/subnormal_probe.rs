@@ -2,18 +2,28 @@
 //! SIMD lanes, where one subnormal lane costs a microcode assist for the whole vector and
 //! flush-to-zero modes are not available to Rust code (docs/performance.md).
 //!
-//! `cargo run --release --example subnormal_probe [STEPS...]` runs the paper scenario in
-//! f32 through a wrapper type that counts, per source location of the operation (the line in
+//! `cargo run --release --example subnormal_probe [lanes] [STEPS...]` runs the paper
+//! scenario in f32 through a wrapper type that counts, per source location of the operation (the line in
 //! the model that wrote `a * b`, `x.exp()`, …), the results that are subnormal and the
 //! operations with a subnormal operand; for each horizon (default 100, 1000 and 10 000 steps)
 //! it prints the total and the sites, most frequent first. The values are exactly those of
-//! `f32` (the wrapper only looks at them), so the run is the CPU f32 path's own.
+//! `f32` (the wrapper only looks at them), so the run is the CPU f32 path's own; with
+//! `lanes` they are those of `LaneF32`, the f32 lanes' arithmetic (their exp, sin and cos).
 
-use edfj_mc::real::{Real, Scalar};
+use edfj_mc::real::scalar::LaneF32;
+use edfj_mc::real::{kernels, Real, Scalar};
 use edfj_mc::scenario::{load_str, PAPER_TOML};
 use std::cell::RefCell;
 use std::collections::HashMap;
 use std::panic::Location;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Whether the wrapper computes as `LaneF32` (the f32 lanes) rather than as `f32`.
+static LANES: AtomicBool = AtomicBool::new(false);
+
+fn lanes() -> bool {
+    LANES.load(Ordering::Relaxed)
+}
 
 /// Counts of one site: (subnormal results, operations with a subnormal operand, operations).
 type Counts = (u64, u64, u64);
@@ -93,15 +103,27 @@ impl Real for P {
     }
     #[track_caller]
     fn exp(self) -> P {
-        unary(self, "exp", f32::exp)
+        if lanes() {
+            unary(self, "exp", kernels::exp_f32::<f32>)
+        } else {
+            unary(self, "exp", f32::exp)
+        }
     }
     #[track_caller]
     fn sin(self) -> P {
-        unary(self, "sin", f32::sin)
+        if lanes() {
+            unary(self, "sin", |x| kernels::sin::<f64>(f64::from(x)) as f32)
+        } else {
+            unary(self, "sin", f32::sin)
+        }
     }
     #[track_caller]
     fn cos(self) -> P {
-        unary(self, "cos", f32::cos)
+        if lanes() {
+            unary(self, "cos", |x| kernels::cos::<f64>(f64::from(x)) as f32)
+        } else {
+            unary(self, "cos", f32::cos)
+        }
     }
     #[track_caller]
     fn sqrt(self) -> P {
@@ -142,8 +164,13 @@ impl Scalar for P {
 }
 
 fn main() {
-    let args: Vec<usize> = std::env::args()
-        .skip(1)
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().map(String::as_str) == Some("lanes") {
+        LANES.store(true, Ordering::Relaxed);
+        args.remove(0);
+    }
+    let args: Vec<usize> = args
+        .iter()
         .map(|s| s.parse().expect("a number of steps"))
         .collect();
     let horizons = if args.is_empty() {
@@ -158,8 +185,12 @@ fn main() {
         p.simulation.t_end = steps as f64 * p.simulation.dt;
         p.simulation.t_settle = 0.0;
         let out = edfj_mc::sim::run::simulate::<P>(&p, None);
-        // The same run in plain f32: the wrapper must not change a value.
-        let plain = edfj_mc::sim::run::simulate::<f32>(&p, None);
+        // The same run in plain f32 (or LaneF32): the wrapper must not change a value.
+        let plain = if lanes() {
+            edfj_mc::sim::run::simulate::<LaneF32>(&p, None)
+        } else {
+            edfj_mc::sim::run::simulate::<f32>(&p, None)
+        };
         assert_eq!(
             format!("{:?}", out.metrics),
             format!("{:?}", plain.metrics),

@@ -6,26 +6,12 @@
 //! (`simulate_lane_arithmetic`, what `replay` of a lane-path campaign runs), so that a
 //! plant's bits depend neither on its lane, pack or width nor on the path that replays it.
 
-use edfj_mc::campaign::CampaignPlan;
+mod common;
+use common::{campaign_plants, run_bits, scenario};
 use edfj_mc::model::params::RunParams;
-use edfj_mc::scenario::load_file;
-use edfj_mc::sim::lanes::{simulate_lane_arithmetic, simulate_lanes, Isa, LaneConfig};
+use edfj_mc::sim::lanes::{simulate_lane_arithmetic, simulate_lanes, Isa, LaneConfig, Precision};
 use edfj_mc::sim::run::{simulate, RunOutput};
 use std::path::Path;
-
-fn scenario(file: &str, sets: &[&str]) -> RunParams {
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    load_file(Path::new(file), &sets).unwrap().run
-}
-
-/// The first `n` plants of a campaign scenario.
-fn campaign(file: &str, n: usize, sets: &[&str]) -> Vec<RunParams> {
-    let mut sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    sets.push(format!("sampling.plants={n}"));
-    let scn = load_file(Path::new(file), &sets).unwrap();
-    let plan = CampaignPlan::from_scenario(&scn).unwrap();
-    (0..n).map(|k| plan.plant(&scn, k).unwrap().1).collect()
-}
 
 /// Every configuration this processor can run.
 fn configs() -> Vec<LaneConfig> {
@@ -46,23 +32,6 @@ const REL: f64 = 1e-9;
 /// Absolute floor of the comparison, for values that are zero up to rounding (adapted
 /// weights that stay near 0).
 const ABS: f64 = 1e-15;
-
-/// Bit patterns of everything a run reports (any NaN equal to any NaN: the sign and payload
-/// of a NaN depend on which operand an instruction passes through).
-fn bits(o: &RunOutput) -> Vec<u64> {
-    let canonical = |x: &f64| if x.is_nan() { f64::NAN } else { *x }.to_bits();
-    let m = &o.metrics;
-    let mut v: Vec<u64> = [m.e_max, m.e_ult, m.e_rms, m.u_max, m.i_max, m.g_hat_end]
-        .iter()
-        .flatten()
-        .map(canonical)
-        .collect();
-    v.push(m.diverged as u64);
-    v.push(m.t_diverged.map_or(u64::MAX, f64::to_bits));
-    v.push(m.steps as u64);
-    v.extend(o.final_state.iter().map(canonical));
-    v
-}
 
 /// How many of [`values`] are metrics (six per-joint metrics × 3 joints).
 const N_METRICS: usize = 18;
@@ -106,7 +75,7 @@ fn assert_agree(what: &str, plants: &[RunParams]) -> Vec<RunOutput> {
     let scalar: Vec<RunOutput> = plants.iter().map(|p| simulate::<f64>(p, None)).collect();
     let alone: Vec<RunOutput> = plants
         .iter()
-        .map(|p| simulate_lane_arithmetic(p, None))
+        .map(|p| simulate_lane_arithmetic(p, Precision::F64, None))
         .collect();
     let mut worst = 0.0f64;
     for cfg in configs() {
@@ -136,7 +105,7 @@ fn assert_agree(what: &str, plants: &[RunParams]) -> Vec<RunOutput> {
         }
         for (k, (a, b)) in alone.iter().zip(&lanes).enumerate() {
             assert!(
-                bits(a) == bits(b),
+                run_bits(a) == run_bits(b),
                 "{what}, plant {k}, {cfg:?}: lane path differs from the plant alone in the lanes' arithmetic\nalone {:?}\nlanes {:?}",
                 a.metrics,
                 b.metrics
@@ -161,7 +130,7 @@ fn paper_and_adaptive_runs_agree() {
 
 #[test]
 fn randomised_campaign_plants_agree() {
-    let plants = campaign(
+    let plants = campaign_plants(
         "scenarios/paper-mc.toml",
         256,
         &["simulation.t_end=0.05", "simulation.t_settle=0.02"],
@@ -171,18 +140,8 @@ fn randomised_campaign_plants_agree() {
 
 #[test]
 fn diverging_plants_agree() {
-    // Ξ̂a adaptation gains above ≈ 0.3 destabilise the loop within milliseconds; mixed with
-    // stable plants of different horizons so that lanes are refilled at different times.
-    let plants = campaign(
-        "scenarios/paper-mc.toml",
-        40,
-        &[
-            "simulation.t_end=0.08",
-            "simulation.t_settle=0.01",
-            "uncertainty.\"controller.gamma2\"={ dist = \"uniform\", low = 0.0, high = 0.6, shared = true }",
-            "uncertainty.\"simulation.t_end\"={ dist = \"uniform\", low = 0.01, high = 0.08 }",
-        ],
-    );
+    // Plants of which a part diverge (`common::DIVERGING`), lanes refilled at different times.
+    let plants = campaign_plants("scenarios/paper-mc.toml", 40, &common::DIVERGING);
     let out = assert_agree("diverging", &plants);
     let n_div = out.iter().filter(|o| o.metrics.diverged).count();
     assert!(
@@ -217,31 +176,12 @@ fn assert_csv_agree(lanes: &[u8], scalar: &[u8]) {
     }
 }
 
-/// `edfj-mc run` of 29 plants of paper-mc (not a multiple of any lane width, so the last
-/// pack of every chunk is padded) into `out`, on the CPU with `extra` flags.
+/// [`common::run_small_campaign`] with `extra` flags, which must succeed: its `plants.csv`.
 fn run_campaign(out: &Path, extra: &[&str]) -> Vec<u8> {
-    let mut args = vec![
-        "run",
-        "scenarios/paper-mc.toml",
-        "--out",
-        out.to_str().unwrap(),
-        "--plants",
-        "29",
-        "--set",
-        "simulation.t_end=0.05",
-        "--set",
-        "simulation.t_settle=0.02",
-        "--backend",
-        "cpu",
-    ];
-    args.extend_from_slice(extra);
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_edfj-mc"))
-        .args(&args)
-        .output()
-        .unwrap();
+    let o = common::run_small_campaign(out, extra);
     assert!(
         o.status.success(),
-        "edfj-mc {args:?}: {}",
+        "edfj-mc run {extra:?}: {}",
         String::from_utf8_lossy(&o.stderr)
     );
     std::fs::read(out.join("plants.csv")).unwrap()

@@ -1,7 +1,7 @@
 //! The CPU backend: the closed loop of [`crate::sim`] with rayon spreading plants over
-//! threads, either one plant at a time in f64 or f32 (the scalar reference path) or, in f64,
-//! several plants per SIMD vector ([`crate::sim::lanes`], the default). The two agree within
-//! 1e-9 relative (the lanes' exp uses fused multiply-adds); traced runs of the lane path use the lanes' arithmetic
+//! threads, either one plant at a time in f64 or f32 (the scalar reference path) or several
+//! plants per SIMD vector ([`crate::sim::lanes`]: the default in f64, `--cpu-lanes 8` in f32).
+//! In f64 the two agree within 1e-9 relative (the lanes' exp uses fused multiply-adds); traced runs of the lane path use the lanes' arithmetic
 //! ([`simulate_lane_arithmetic`]) and reproduce its results exactly; and a plant's
 //! result depends neither on the number of threads nor on the lane, pack or chunk it falls in.
 
@@ -12,6 +12,10 @@ use crate::sim::metrics::RunMetrics;
 use crate::sim::run::{simulate, RunOutput};
 use rayon::prelude::*;
 use std::sync::atomic::AtomicUsize;
+
+/// What the device string of the f32 lane path says (after the width): `replay` takes the
+/// f32 lanes' arithmetic for a campaign whose device names it.
+pub const F32_LANES_DEVICE: &str = "f32 lanes";
 
 /// CPU backend over a rayon pool.
 pub struct CpuBackend {
@@ -29,7 +33,8 @@ impl CpuBackend {
     }
 
     /// A backend with `lanes` plants per vector: `Some(1)` is the scalar path, `Some(4)` or
-    /// `Some(8)` the lane path (f64 only), `None` the default of [`CpuBackend::new`].
+    /// `Some(8)` the lane path (f32: `Some(8)` only), `None` the default of
+    /// [`CpuBackend::new`].
     pub fn with_lanes(
         precision: Precision,
         threads: usize,
@@ -44,11 +49,10 @@ impl CpuBackend {
                 LaneConfig::new(n)
                     .map_err(|e| BackendError::Unsupported(format!("--cpu-lanes {e}")))?,
             ),
-            (Precision::F32, Some(n)) => {
-                return Err(BackendError::Unsupported(format!(
-                    "--cpu-lanes {n}: the lane path is f64 only (f32 uses --cpu-lanes 1)"
-                )))
-            }
+            (Precision::F32, Some(n)) => Some(
+                LaneConfig::f32(n)
+                    .map_err(|e| BackendError::Unsupported(format!("--cpu-lanes {e}")))?,
+            ),
         };
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -83,7 +87,7 @@ impl CpuBackend {
     /// lane), so that `replay` reproduces a lane-path campaign's metrics exactly.
     fn one_traced(&self, p: &RunParams, trace: Option<usize>) -> RunOutput {
         match (self.precision, self.lanes) {
-            (Precision::F64, Some(_)) => simulate_lane_arithmetic(p, trace),
+            (precision, Some(_)) => simulate_lane_arithmetic(p, precision, trace),
             _ => self.one(p, trace),
         }
     }
@@ -123,10 +127,14 @@ impl Backend for CpuBackend {
         match self.lanes {
             None => format!("{} ({} threads)", cpu_model(), self.threads()),
             Some(c) => format!(
-                "{} ({} threads, {} f64 lanes, {})",
+                "{} ({} threads, {} {}, {})",
                 cpu_model(),
                 self.threads(),
                 c.lanes,
+                match c.precision {
+                    Precision::F64 => "f64 lanes",
+                    Precision::F32 => F32_LANES_DEVICE,
+                },
                 c.isa.name()
             ),
         }

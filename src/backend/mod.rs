@@ -8,36 +8,7 @@ use crate::model::params::RunParams;
 use crate::sim::metrics::RunMetrics;
 use crate::sim::run::RunOutput;
 
-/// Numeric precision of a backend's integration.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Precision {
-    /// IEEE single precision.
-    F32,
-    /// IEEE double precision.
-    F64,
-}
-
-impl Precision {
-    /// `"f32"` or `"f64"`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Precision::F32 => "f32",
-            Precision::F64 => "f64",
-        }
-    }
-}
-
-impl std::str::FromStr for Precision {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "f32" => Ok(Precision::F32),
-            "f64" => Ok(Precision::F64),
-            _ => Err(format!("unknown precision `{s}` (expected f32 or f64)")),
-        }
-    }
-}
+pub use crate::real::Precision;
 
 /// Failures of a backend while running (not bad input).
 #[derive(Debug, thiserror::Error)]

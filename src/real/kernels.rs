@@ -365,6 +365,80 @@ pub fn cos<T: KernelReal>(x: T) -> T {
     }
 }
 
+/// What [`exp_f32`] needs beyond [`Real`]: the f32 lane types and `f32` itself.
+pub trait KernelF32: Real {
+    /// 2^k for integer-valued k in [−126, 127] (exact), from exponent bits.
+    fn pow2i_f32(k: Self) -> Self;
+    /// self·a + b with one rounding (a fused multiply-add).
+    fn mul_add_f32(self, a: Self, b: Self) -> Self;
+}
+
+/// 1.5·2^23: adding and subtracting it rounds an f32 to an integer (|x| < 2^22).
+const TO_INT_F32: f64 = 12_582_912.0;
+/// e^x overflows above this in f32 (e^88.73 > f32::MAX); clamping keeps k ≤ 128.
+const EXP_F32_HI: f64 = 89.0;
+/// Every argument below this gives 0 (k < −125 there).
+const EXP_F32_LO: f64 = -104.0;
+/// ln 2 in two f32 parts, the first with 9 significant bits (Cephes' `expf`).
+const EXP_F32_LN2_HI: f64 = 0.693_359_375;
+const EXP_F32_LN2_LO: f64 = -2.121_944_4e-4;
+/// P(r) ≈ (e^r − 1 − r)/r² on |r| ≤ ln2/2 (Cephes' `expf`, degree 5), Horner's scheme.
+const EXP_F32_P: [f64; 6] = [
+    1.987_569_15e-4,
+    1.398_199_950_7e-3,
+    8.333_451_907_3e-3,
+    4.166_579_589_4e-2,
+    1.666_666_545_9e-1,
+    5.000_000_120_1e-1,
+];
+/// The smallest k for which [`exp_f32`] gives y·2^k: below it, 0 (y·2^k could be
+/// subnormal there, and subnormal numbers are slow on some processors).
+const EXP_F32_K_MIN: f64 = -125.0;
+
+/// e^x in f32 for the f32 lane types (and `crate::real::scalar::LaneF32`, one plant with
+/// their arithmetic): Cephes' `expf` reduction x = k ln2 + r and degree-5 polynomial,
+/// evaluated with fused multiply-adds, y·2^k applied as (2y)·2^(k−1) so that one normal
+/// factor covers k up to 128. Within 1 ulp of the correctly rounded result (`tests`); 0
+/// rather than a subnormal number below about −86.6, +∞ above about 88.72; NaN stays NaN.
+#[inline(always)]
+pub fn exp_f32<T: KernelF32>(x: T) -> T {
+    let x = T::select(x.gt(T::c(EXP_F32_HI)), T::c(EXP_F32_HI), x);
+    let x = T::select(x.lt(T::c(EXP_F32_LO)), T::c(EXP_F32_LO), x);
+    let k = x.mul_add_f32(T::c(std::f64::consts::LOG2_E), T::c(TO_INT_F32)) - T::c(TO_INT_F32);
+    let r = (-k).mul_add_f32(T::c(EXP_F32_LN2_HI), x);
+    let r = (-k).mul_add_f32(T::c(EXP_F32_LN2_LO), r);
+    let mut p = T::c(EXP_F32_P[0]);
+    for c in &EXP_F32_P[1..] {
+        p = p.mul_add_f32(r, T::c(*c));
+    }
+    let y = p.mul_add_f32(r * r, r) + T::one();
+    let tiny = k.lt(T::c(EXP_F32_K_MIN));
+    let k = T::select(tiny, T::zero(), k);
+    let e = (y + y) * T::pow2i_f32(k - T::one());
+    T::select(tiny, T::zero(), e)
+}
+
+/// 2^k by its exponent bits, for integer-valued k in [−126, 127] (f32).
+#[inline(always)]
+pub fn pow2i_f32_bits(k: f32) -> f32 {
+    const TO_INT: f32 = TO_INT_F32 as f32;
+    let biased = (k + (127.0 + TO_INT))
+        .to_bits()
+        .wrapping_sub(TO_INT.to_bits());
+    f32::from_bits(biased << 23)
+}
+
+impl KernelF32 for f32 {
+    #[inline(always)]
+    fn pow2i_f32(k: f32) -> f32 {
+        pow2i_f32_bits(k)
+    }
+    #[inline(always)]
+    fn mul_add_f32(self, a: f32, b: f32) -> f32 {
+        f32::mul_add(self, a, b)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -474,6 +548,78 @@ mod tests {
     #[test]
     fn exp_fma_within_one_ulp() {
         assert_exp_kernel("exp_fma", exp_fma::<f64>, 3, 200_000, Some(EXP_FMA_FLUSH));
+    }
+
+    /// Distance in f32 units in the last place.
+    fn ulps_f32(a: f32, b: f32) -> u64 {
+        if a == b || (a.is_nan() && b.is_nan()) {
+            return 0;
+        }
+        let key = |x: f32| {
+            let i = x.to_bits() as i32 as i64;
+            if i < 0 {
+                i64::from(i32::MIN) - i
+            } else {
+                i
+            }
+        };
+        key(a).abs_diff(key(b))
+    }
+
+    /// The f32 lanes' exp: within [`EXP_F32_ULPS`] of e^x rounded to f32 (from f64's exp,
+    /// correctly rounded for all but a vanishing fraction of f32 arguments), 0 below the
+    /// flush, +∞ above f32's range, and the special values.
+    #[test]
+    fn exp_f32_within_one_ulp() {
+        /// The tolerance of the f32 lanes' exp, in f32 ulp.
+        const EXP_F32_ULPS: u64 = 1;
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(4);
+        // Where e^x is normal in f32 and k ≥ −125: x ≥ −125.5 ln 2 ≈ −86.99 is enough.
+        let flush = (EXP_F32_K_MIN - 0.5) * std::f64::consts::LN_2;
+        for (lo, hi) in [
+            (flush as f32 + 1e-4, 88.7),
+            (-1.0, 1.0),
+            (-12.0, 0.0),
+            (-1e-6, 1e-6),
+        ] {
+            let (mut w, mut at) = (0, 0.0f32);
+            for _ in 0..400_000 {
+                let x: f32 = rng.gen_range(lo..hi);
+                let d = ulps_f32(exp_f32::<f32>(x), (x as f64).exp() as f32);
+                if d > w {
+                    (w, at) = (d, x);
+                }
+            }
+            eprintln!("exp_f32 on [{lo}, {hi}]: worst {w} ulp at {at:e}");
+            assert!(
+                w <= EXP_F32_ULPS,
+                "exp_f32({at:e}) = {:e}: {w} ulp from {:e}",
+                exp_f32::<f32>(at),
+                (at as f64).exp() as f32
+            );
+        }
+        for (x, want) in [
+            (0.0f32, 1.0f32),
+            (-0.0, 1.0),
+            (f32::INFINITY, f32::INFINITY),
+            (f32::NEG_INFINITY, 0.0),
+            (88.8, f32::INFINITY),
+            (-88.0, 0.0),
+            (-1e30, 0.0),
+        ] {
+            assert_eq!(exp_f32::<f32>(x), want, "exp_f32({x})");
+        }
+        assert!(exp_f32::<f32>(f32::NAN).is_nan(), "exp_f32(NaN)");
+        let top = exp_f32::<f32>(88.72);
+        assert!(
+            top.is_finite() && ulps_f32(top, (88.72f32 as f64).exp() as f32) <= EXP_F32_ULPS,
+            "exp_f32(88.72) = {top:e}"
+        );
+        let low = exp_f32::<f32>(flush as f32 + 1e-4);
+        assert!(
+            low >= f32::MIN_POSITIVE,
+            "exp_f32 above the flush is normal: {low:e}"
+        );
     }
 
     #[test]

@@ -1,27 +1,32 @@
-//! Vectors of f64 with one plant per lane, implementing [`Real`](super::Real) so that the closed loop
-//! runs on them unchanged:
+//! Vectors with one plant per lane, implementing [`Real`](super::Real) so that the closed
+//! loop runs on them unchanged:
 //!
-//! - [`avx512::F64x8`]: eight lanes in one AVX-512 register (`__m512d`, masks in `__mmask8`);
-//! - [`avx2::F64x4`]: four lanes in one AVX2 register (`__m256d`, masks as lane bit masks);
-//! - [`portable::F64x4`], [`portable::F64x8`]: plain arrays with element-wise loops, for
-//!   processors without AVX2 (and other architectures).
+//! - [`avx512::F64x8`]: eight f64 lanes in one AVX-512 register (`__m512d`);
+//! - [`avx2::F64x4`]: four f64 lanes in one AVX2 register (`__m256d`), and [`avx2::F64x8`]
+//!   in two;
+//! - [`avx2::F32x8`]: eight f32 lanes in one AVX2 register (`__m256`);
+//! - [`portable::F64x4`], [`portable::F64x8`], [`portable::F32x8`]: plain arrays with
+//!   element-wise loops, for processors without AVX2 (and other architectures).
 //!
-//! The x86 types wrap `core::arch` intrinsics, so that each operation is one vector
-//! instruction in LLVM's IR. Plain arrays vectorise well in small functions but not in the
-//! closed loop: there LLVM's loop vectorizer also sees the per-lane scalar code inside the
-//! model's loops over network inputs and state entries, vectorises *those* loops instead
-//! (gathers and 8×8 transposes), and the result was barely faster than the scalar path
-//! (docs/performance.md). Crates such as `wide` or `simba` choose their implementation by
-//! compile-time `cfg(target_feature)`, which a run-time dispatched function does not change,
-//! so in a portable build they use SSE2 even inside an AVX-512 function.
+//! The x86 types keep their lanes in `core::arch` register types, so that each element-wise
+//! loop becomes one vector instruction in LLVM's IR. Plain arrays vectorise well in small
+//! functions but not in the closed loop: there LLVM's loop vectorizer also sees the per-lane
+//! scalar code inside the model's loops over network inputs and state entries, vectorises
+//! *those* loops instead (gathers and 8×8 transposes), and the result was barely faster than
+//! the scalar path (docs/performance.md). Crates such as `wide` or `simba` choose their
+//! implementation by compile-time `cfg(target_feature)`, which a run-time dispatched function
+//! does not change, so in a portable build they use SSE2 even inside an AVX-512 function.
 //!
 //! Every operation is the IEEE element-wise one (+, −, ×, ÷, √, |x|, −x, fused
-//! multiply-add, ordered comparisons, blends), sin/cos are the shared [`super::kernels`] and
-//! exp is [`super::kernels::exp_fma`] (as [`super::kernels::exp_fma_with`], its constants read
-//! from a table, and without the overflow handling for the networks' non-positive
-//! arguments, [`super::Real::exp_nonpositive`]), so lane j of a result is bit-identical to the
-//! [`super::scalar::LaneF64`] computation on lane j of the arguments, whatever the width and the
-//! instruction set (and within 1 ulp of `f64`'s exp).
+//! multiply-add, ordered comparisons, blends). In f64, sin/cos are the shared
+//! [`super::kernels`] and exp is [`super::kernels::exp_fma`] (as
+//! [`super::kernels::exp_fma_with`], its constants read from a table, and without the
+//! overflow handling for the networks' non-positive arguments,
+//! [`super::Real::exp_nonpositive`]), so lane j of a result is bit-identical to the
+//! [`super::scalar::LaneF64`] computation on lane j of the arguments, whatever the width and
+//! the instruction set (and within 1 ulp of `f64`'s exp). In f32, exp is
+//! [`super::kernels::exp_f32`] and sin/cos are the f64 kernels rounded to f32, bit-identical
+//! to [`super::scalar::LaneF32`].
 //!
 //! Safety: the intrinsics of [`avx512`] and [`avx2`] need their instruction sets at run time;
 //! both modules are private to the crate for that reason.
@@ -29,68 +34,103 @@
 //! which creates them only after [`Isa::available`] has confirmed the instruction set;
 //! constructing a value ([`Real::c`](super::Real::c), [`Lanes::set_lane`]) uses no intrinsic.
 
-use super::kernels::KernelReal;
+use super::{Real, Scalar};
 
 #[macro_use]
 mod elementwise;
 
-/// Lanes as plain `[f64; N]` arrays: any processor (see [`super::lanes`] for their limits).
+/// Lanes as plain arrays: any processor (see [`super::lanes`] for their limits).
 pub mod portable {
+    use crate::real::scalar::{LaneF32, LaneF64};
     lane_type!(
         F64x4,
         M4,
         4,
+        f64,
         [f64; 4],
         super::Isa::Portable,
-        false,
+        LaneF64,
         "Four f64 lanes in an array."
     );
+    lane_math!(f64, F64x4, M4, 4, false);
     lane_type!(
         F64x8,
         M8,
         8,
+        f64,
         [f64; 8],
         super::Isa::Portable,
-        false,
+        LaneF64,
         "Eight f64 lanes in an array."
     );
+    lane_math!(f64, F64x8, M8, 8, false);
+    lane_type!(
+        F32x8,
+        M8f,
+        8,
+        f32,
+        [f32; 8],
+        super::Isa::Portable,
+        LaneF32,
+        "Eight f32 lanes in an array."
+    );
+    lane_math!(f32, F32x8, 8, F64x8);
 }
 
-/// Four lanes kept in an AVX register type, computed with AVX2.
+/// Lanes kept in AVX register types, computed with AVX2.
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx2 {
+    use crate::real::scalar::{LaneF32, LaneF64};
     lane_type!(
         F64x4,
         M4,
         4,
+        f64,
         core::arch::x86_64::__m256d,
         super::Isa::Avx2,
-        true,
+        LaneF64,
         "Four f64 lanes in one `ymm` register."
     );
+    lane_math!(f64, F64x4, M4, 4, true);
     lane_type!(
         F64x8,
         M8,
         8,
+        f64,
         [core::arch::x86_64::__m256d; 2],
         super::Isa::Avx2,
-        true,
+        LaneF64,
         "Eight f64 lanes in two `ymm` registers."
     );
+    lane_math!(f64, F64x8, M8, 8, true);
+    lane_type!(
+        F32x8,
+        M8f,
+        8,
+        f32,
+        core::arch::x86_64::__m256,
+        super::Isa::Avx2,
+        LaneF32,
+        "Eight f32 lanes in one `ymm` register."
+    );
+    lane_math!(f32, F32x8, 8, F64x8);
 }
 
 /// Eight lanes kept in an AVX-512 register type, computed with AVX-512.
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx512 {
+    use crate::real::scalar::LaneF64;
     lane_type!(
         F64x8,
         M8,
         8,
+        f64,
         core::arch::x86_64::__m512d,
         super::Isa::Avx512,
-        false,
+        LaneF64,
         "Eight f64 lanes in one `zmm` register."
     );
+    lane_math!(f64, F64x8, M8, 8, false);
 }
 
 /// Instruction set a lane type is computed with.
@@ -137,15 +177,18 @@ impl Isa {
     }
 }
 
-/// A vector of f64 lanes as the lane run loop sees it (beyond [`Real`]).
-pub trait Lanes: KernelReal {
+/// A vector of lanes as the lane run loop sees it (beyond [`Real`]).
+pub trait Lanes: Real {
     /// Number of lanes.
     const N: usize;
     /// The instruction set its operations need.
     const ISA: Isa;
-    /// Lane j.
+    /// One plant computed as one lane computes it, bit for bit
+    /// ([`LaneF64`](super::scalar::LaneF64) or [`LaneF32`](super::scalar::LaneF32)).
+    type Twin: Scalar;
+    /// Lane j (widened to f64, exactly).
     fn lane(&self, j: usize) -> f64;
-    /// Sets lane j.
+    /// Sets lane j (rounded to the lane's precision, exact for values of it).
     fn set_lane(&mut self, j: usize, v: f64);
     /// Lane j of a mask.
     fn mask_lane(m: Self::Mask, j: usize) -> bool;

@@ -111,26 +111,103 @@ impl kernels::KernelReal for f64 {
     }
 }
 
-/// One plant in f64 computed exactly as one lane of the SIMD lane types computes it: IEEE
-/// f64 arithmetic, the same sin and cos as `f64`, and the lane types' exp
-/// ([`kernels::exp_fma`], with fused multiply-adds). The traced runs that must reproduce a
-/// lane-path campaign bit for bit (`replay` of a plant of a default CPU campaign) use it
-/// (`crate::sim::lanes::simulate_lane_arithmetic`);
-/// `f64` itself stays the reference, within 1e-9 relative of it (`tests/lanes.rs`).
-#[derive(Clone, Copy, Debug, PartialEq, PartialOrd, Default)]
-#[repr(transparent)]
-pub struct LaneF64(pub f64);
+macro_rules! lane_scalar {
+    ($name:ident, $e:ident, $exp:expr, $sin:expr, $cos:expr, $doc:literal) => {
+        #[doc = $doc]
+        #[derive(Clone, Copy, Debug, PartialEq, PartialOrd, Default)]
+        #[repr(transparent)]
+        pub struct $name(pub $e);
 
-macro_rules! lane_f64_binop {
-    ($tr:ident, $f:ident, $tra:ident, $fa:ident, $op:tt) => {
-        impl std::ops::$tr for LaneF64 {
+        lane_scalar_binop!($name, Add, add, AddAssign, add_assign, +);
+        lane_scalar_binop!($name, Sub, sub, SubAssign, sub_assign, -);
+        lane_scalar_binop!($name, Mul, mul, MulAssign, mul_assign, *);
+        lane_scalar_binop!($name, Div, div, DivAssign, div_assign, /);
+
+        impl std::ops::Neg for $name {
+            type Output = Self;
+            #[inline(always)]
+            fn neg(self) -> Self {
+                $name(-self.0)
+            }
+        }
+
+        // Everything but exp, sin and cos is the element type's own (`scalar_real!`).
+        impl Real for $name {
+            type Mask = bool;
+            #[inline(always)]
+            fn c(x: f64) -> Self {
+                $name(<$e as Real>::c(x))
+            }
+            #[inline(always)]
+            fn invalid() -> Self {
+                $name(<$e as Real>::invalid())
+            }
+            #[inline(always)]
+            fn exp(self) -> Self {
+                $name($exp(self.0))
+            }
+            #[inline(always)]
+            fn sin(self) -> Self {
+                $name($sin(self.0))
+            }
+            #[inline(always)]
+            fn cos(self) -> Self {
+                $name($cos(self.0))
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                $name(<$e as Real>::sqrt(self.0))
+            }
+            #[inline(always)]
+            fn abs(self) -> Self {
+                $name(<$e as Real>::abs(self.0))
+            }
+            #[inline(always)]
+            fn gt(self, other: Self) -> bool {
+                <$e as Real>::gt(self.0, other.0)
+            }
+            #[inline(always)]
+            fn lt(self, other: Self) -> bool {
+                <$e as Real>::lt(self.0, other.0)
+            }
+            #[inline(always)]
+            fn select(m: bool, a: Self, b: Self) -> Self {
+                $name(<$e as Real>::select(m, a.0, b.0))
+            }
+            #[inline(always)]
+            fn any(m: bool) -> bool {
+                m
+            }
+        }
+
+        impl Scalar for $name {
+            const NAME: &'static str = <$e as Scalar>::NAME;
+            #[inline(always)]
+            fn f64(self) -> f64 {
+                <$e as Scalar>::f64(self.0)
+            }
+            #[inline(always)]
+            fn from_index(n: usize) -> Self {
+                $name(<$e as Scalar>::from_index(n))
+            }
+            #[inline(always)]
+            fn is_finite(self) -> bool {
+                <$e as Scalar>::is_finite(self.0)
+            }
+        }
+    };
+}
+
+macro_rules! lane_scalar_binop {
+    ($name:ident, $tr:ident, $f:ident, $tra:ident, $fa:ident, $op:tt) => {
+        impl std::ops::$tr for $name {
             type Output = Self;
             #[inline(always)]
             fn $f(self, b: Self) -> Self {
-                LaneF64(self.0 $op b.0)
+                $name(self.0 $op b.0)
             }
         }
-        impl std::ops::$tra for LaneF64 {
+        impl std::ops::$tra for $name {
             #[inline(always)]
             fn $fa(&mut self, b: Self) {
                 self.0 = self.0 $op b.0;
@@ -138,83 +215,29 @@ macro_rules! lane_f64_binop {
         }
     };
 }
-lane_f64_binop!(Add, add, AddAssign, add_assign, +);
-lane_f64_binop!(Sub, sub, SubAssign, sub_assign, -);
-lane_f64_binop!(Mul, mul, MulAssign, mul_assign, *);
-lane_f64_binop!(Div, div, DivAssign, div_assign, /);
 
-impl std::ops::Neg for LaneF64 {
-    type Output = Self;
-    #[inline(always)]
-    fn neg(self) -> Self {
-        LaneF64(-self.0)
-    }
-}
+lane_scalar!(
+    LaneF64,
+    f64,
+    kernels::exp_fma::<f64>,
+    kernels::sin::<f64>,
+    kernels::cos::<f64>,
+    "One plant in f64 computed exactly as one lane of the SIMD lane types computes it: IEEE \
+     f64 arithmetic, the same sin and cos as `f64`, and the lane types' exp \
+     ([`kernels::exp_fma`], with fused multiply-adds). The traced runs that must reproduce a \
+     lane-path campaign bit for bit (`replay` of a plant of a default CPU campaign) use it \
+     (`crate::sim::lanes::simulate_lane_arithmetic`); `f64` itself stays the reference, \
+     within 1e-9 relative of it (`tests/lanes.rs`)."
+);
 
-impl Real for LaneF64 {
-    type Mask = bool;
-    #[inline(always)]
-    fn c(x: f64) -> Self {
-        LaneF64(x)
-    }
-    #[inline(always)]
-    fn invalid() -> Self {
-        LaneF64(f64::NAN)
-    }
-    #[inline(always)]
-    fn exp(self) -> Self {
-        LaneF64(kernels::exp_fma::<f64>(self.0))
-    }
-    #[inline(always)]
-    fn sin(self) -> Self {
-        LaneF64(kernels::sin::<f64>(self.0))
-    }
-    #[inline(always)]
-    fn cos(self) -> Self {
-        LaneF64(kernels::cos::<f64>(self.0))
-    }
-    #[inline(always)]
-    fn sqrt(self) -> Self {
-        LaneF64(self.0.sqrt())
-    }
-    #[inline(always)]
-    fn abs(self) -> Self {
-        LaneF64(self.0.abs())
-    }
-    #[inline(always)]
-    fn gt(self, other: Self) -> bool {
-        self.0 > other.0
-    }
-    #[inline(always)]
-    fn lt(self, other: Self) -> bool {
-        self.0 < other.0
-    }
-    #[inline(always)]
-    fn select(m: bool, a: Self, b: Self) -> Self {
-        if m {
-            a
-        } else {
-            b
-        }
-    }
-    #[inline(always)]
-    fn any(m: bool) -> bool {
-        m
-    }
-}
-
-impl Scalar for LaneF64 {
-    const NAME: &'static str = "f64";
-    #[inline(always)]
-    fn f64(self) -> f64 {
-        self.0
-    }
-    #[inline(always)]
-    fn from_index(n: usize) -> Self {
-        LaneF64(n as f64)
-    }
-    #[inline(always)]
-    fn is_finite(self) -> bool {
-        self.0.is_finite()
-    }
-}
+lane_scalar!(
+    LaneF32,
+    f32,
+    kernels::exp_f32::<f32>,
+    |x: f32| kernels::sin::<f64>(f64::from(x)) as f32,
+    |x: f32| kernels::cos::<f64>(f64::from(x)) as f32,
+    "One plant in f32 computed exactly as one lane of the f32 lane types computes it: IEEE \
+     f32 arithmetic, [`kernels::exp_f32`], and sin and cos as the f64 kernels rounded to f32. \
+     What `replay` uses for a plant of an f32 lane-path campaign; `f32` (the standard \
+     library's functions) stays the scalar f32 path."
+);

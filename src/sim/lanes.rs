@@ -9,6 +9,9 @@
 //! so each plant's metrics, `t_diverged`, step count and final state are bit-identical to
 //! the scalar loop in [`crate::real::scalar::LaneF64`], whichever lane, pack, width, thread or chunk
 //! it runs in, and within 1e-9 relative of the `f64` reference path (`tests/lanes.rs`).
+//! The f32 lanes ([`LaneConfig::f32`]) are bit-identical to
+//! [`crate::real::scalar::LaneF32`] in the same way, and agree with the scalar `f32` path
+//! (the standard library's exp, sin and cos) as two f32 computations do (`tests/lanes_f32.rs`).
 //!
 //! Lanes are refilled: a worker takes plant indices from a shared counter, and a lane whose
 //! plant has finished (or diverged) takes the next one, so plants of different lengths and
@@ -25,16 +28,20 @@ use crate::model::params::RunParams;
 use crate::model::signals::DisturbanceWindow;
 pub use crate::real::lanes::Isa;
 use crate::real::lanes::{portable, Lanes};
-use crate::real::scalar::LaneF64;
+use crate::real::scalar::{LaneF32, LaneF64};
+pub use crate::real::Precision;
+use crate::real::Scalar;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// How many plants share a vector, and the instructions that compute it.
+/// How many plants share a vector, their precision, and the instructions that compute it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LaneConfig {
-    /// Plants per vector: 4 or 8.
+    /// Plants per vector: 4 or 8 in f64, 8 in f32.
     pub lanes: usize,
     /// Instruction set.
     pub isa: Isa,
+    /// f64 (the lanes that agree with the reference within 1e-9) or f32.
+    pub precision: Precision,
 }
 
 impl LaneConfig {
@@ -57,7 +64,19 @@ impl LaneConfig {
             4 | 8 => Isa::Portable,
             _ => return Err(format!("{lanes} lanes: expected 1 (scalar), 4 or 8")),
         };
-        Ok(Self { lanes, isa })
+        Ok(Self {
+            lanes,
+            isa,
+            precision: Precision::F64,
+        })
+    }
+
+    /// `lanes` f32 plants per vector (8: one AVX2 register, or the portable code without
+    /// AVX2).
+    pub fn f32(lanes: usize) -> Result<Self, String> {
+        Self::with_isa_in(lanes, Isa::Avx2, Precision::F32)
+            .or_else(|| Self::with_isa_in(lanes, Isa::Portable, Precision::F32))
+            .ok_or_else(|| format!("{lanes} lanes in f32: expected 1 (scalar) or 8"))
     }
 
     /// `lanes` plants per vector computed with `isa`, if this processor has it and there is
@@ -67,7 +86,26 @@ impl LaneConfig {
             (lanes, isa),
             (8, Isa::Avx512) | (4 | 8, Isa::Avx2) | (4 | 8, Isa::Portable)
         );
-        (exists && isa.available()).then_some(Self { lanes, isa })
+        (exists && isa.available()).then_some(Self {
+            lanes,
+            isa,
+            precision: Precision::F64,
+        })
+    }
+
+    /// [`LaneConfig::with_isa`] in `precision` (f32: 8 lanes, AVX2 or portable).
+    pub fn with_isa_in(lanes: usize, isa: Isa, precision: Precision) -> Option<Self> {
+        match precision {
+            Precision::F64 => Self::with_isa(lanes, isa),
+            Precision::F32 => {
+                (lanes == 8 && matches!(isa, Isa::Avx2 | Isa::Portable) && isa.available())
+                    .then_some(Self {
+                        lanes,
+                        isa,
+                        precision,
+                    })
+            }
+        }
     }
 }
 
@@ -138,7 +176,8 @@ fn advance<L: Lanes>(pk: &mut Pack<L>) -> L::Mask {
 }
 
 /// The initial state of every lane's plant from the coefficients in the pack, into `x0` and
-/// `mu0` (lane by lane the [`LaneF64`] computation: what `simulate::<LaneF64>` starts from).
+/// `mu0` (lane by lane the computation of the lane type's twin, [`LaneF64`] or [`LaneF32`]:
+/// what `simulate::<LaneF64>` starts from).
 #[inline(always)]
 fn initial<L: Lanes>(pk: &mut Pack<L>) {
     (pk.x0, pk.mu0) = pk.cl.initial_state();
@@ -200,6 +239,7 @@ macro_rules! portable_dispatch {
 
 portable_dispatch!(portable::F64x4);
 portable_dispatch!(portable::F64x8);
+portable_dispatch!(portable::F32x8);
 
 // SAFETY (both impls): values of these types exist only in a `Worker` built by `run_worker`,
 // which picks them only after `Isa::available` has confirmed the instruction set.
@@ -244,6 +284,12 @@ isa_dispatch!(
     advance_avx2,
     initial_avx2
 );
+isa_dispatch!(
+    crate::real::lanes::avx2::F32x8,
+    top_avx2,
+    advance_avx2,
+    initial_avx2
+);
 
 /// The bookkeeping of one lane (all in f64, exactly as the scalar loop keeps it).
 struct Slot {
@@ -257,9 +303,10 @@ struct Slot {
     acc: MetricsAcc,
 }
 
-/// The closed loop of `p` for one lane, with closed windows up to `n_dist`.
-fn scalar_loop(p: &RunParams, n_dist: usize) -> ClosedLoop<LaneF64> {
-    let mut cl = ClosedLoop::<LaneF64>::new(p);
+/// The closed loop of `p` for one lane (in the arithmetic of the lane type's twin `S`), with
+/// closed windows up to `n_dist`.
+fn scalar_loop<S: Scalar>(p: &RunParams, n_dist: usize) -> ClosedLoop<S> {
+    let mut cl = ClosedLoop::<S>::new(p);
     cl.disturbances.resize(n_dist, DisturbanceWindow::closed());
     cl
 }
@@ -279,9 +326,9 @@ impl<L: Lanes> Pack<L> {
 
     /// Puts `cl`'s coefficients into lane j (`buf`: room for them, reused from plant to
     /// plant). The lane starts with [`Pack::restart`].
-    fn load(&mut self, j: usize, cl: &mut ClosedLoop<LaneF64>, buf: &mut Vec<f64>) {
+    fn load(&mut self, j: usize, cl: &mut ClosedLoop<L::Twin>, buf: &mut Vec<f64>) {
         buf.clear();
-        cl.visit(&mut |_, v| buf.extend(v.iter().map(|c| c.0)));
+        cl.visit(&mut |_, v| buf.extend(v.iter().map(|c| c.f64())));
         let mut it = buf.iter();
         self.cl.visit(&mut |_, v| {
             for x in v.iter_mut() {
@@ -373,8 +420,11 @@ impl<L: Dispatch> Worker<'_, L> {
                 self.exhausted = true;
                 continue;
             };
-            self.pk
-                .load(j, &mut scalar_loop(p, self.n_dist), &mut self.buf);
+            self.pk.load(
+                j,
+                &mut scalar_loop::<L::Twin>(p, self.n_dist),
+                &mut self.buf,
+            );
             self.slots[j] = Slot {
                 plant: Some(k),
                 last: Some(k),
@@ -457,7 +507,10 @@ impl<L: Dispatch> Worker<'_, L> {
                 Some(k) => {
                     slot.n += 1;
                     if diverged {
-                        let t = slot.n as f64 * slot.dt;
+                        // t = n·dt in the lanes' precision, as the scalar loop computes it.
+                        let t = (<L::Twin as Scalar>::from_index(slot.n)
+                            * <L::Twin as crate::real::Real>::c(slot.dt))
+                        .f64();
                         done(k, self.pk.output(j, &slot.acc, slot.n, Some(t), self.state));
                         slot.plant = None;
                         self.park(j);
@@ -534,27 +587,40 @@ pub fn run_worker(
     } else {
         Isa::Portable
     };
-    match (cfg.lanes, isa) {
+    match (cfg.precision, cfg.lanes, isa) {
         #[cfg(target_arch = "x86_64")]
-        (8, Isa::Avx512) => {
+        (Precision::F32, _, Isa::Avx2) => {
+            run_worker_on::<crate::real::lanes::avx2::F32x8>(plants, next, state, done)
+        }
+        (Precision::F32, _, _) => run_worker_on::<portable::F32x8>(plants, next, state, done),
+        #[cfg(target_arch = "x86_64")]
+        (_, 8, Isa::Avx512) => {
             run_worker_on::<crate::real::lanes::avx512::F64x8>(plants, next, state, done)
         }
         #[cfg(target_arch = "x86_64")]
-        (4, Isa::Avx2) => {
+        (_, 4, Isa::Avx2) => {
             run_worker_on::<crate::real::lanes::avx2::F64x4>(plants, next, state, done)
         }
         #[cfg(target_arch = "x86_64")]
-        (8, Isa::Avx2) => {
+        (_, 8, Isa::Avx2) => {
             run_worker_on::<crate::real::lanes::avx2::F64x8>(plants, next, state, done)
         }
-        (8, _) => run_worker_on::<portable::F64x8>(plants, next, state, done),
+        (_, 8, _) => run_worker_on::<portable::F64x8>(plants, next, state, done),
         _ => run_worker_on::<portable::F64x4>(plants, next, state, done),
     }
 }
 
-/// One plant alone, with the lane path's arithmetic ([`LaneF64`]): bit-identical to its result on the lane path, and traced if asked.
-pub fn simulate_lane_arithmetic(p: &RunParams, trace_every: Option<usize>) -> RunOutput {
-    super::run::simulate::<LaneF64>(p, trace_every)
+/// One plant alone, with the lane path's arithmetic in `precision` ([`LaneF64`] or
+/// [`LaneF32`]): bit-identical to its result on the lane path, and traced if asked.
+pub fn simulate_lane_arithmetic(
+    p: &RunParams,
+    precision: Precision,
+    trace_every: Option<usize>,
+) -> RunOutput {
+    match precision {
+        Precision::F64 => super::run::simulate::<LaneF64>(p, trace_every),
+        Precision::F32 => super::run::simulate::<LaneF32>(p, trace_every),
+    }
 }
 
 /// Integrates `plants` on this thread, `cfg.lanes` at a time; outputs in input order.

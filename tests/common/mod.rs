@@ -49,3 +49,67 @@ pub fn read_csv_f64(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
         .collect();
     (header, rows)
 }
+
+/// The first `n` plants of campaign scenario `file` with `--set` overrides `sets`.
+pub fn campaign_plants(
+    file: &str,
+    n: usize,
+    sets: &[&str],
+) -> Vec<edfj_mc::model::params::RunParams> {
+    let mut sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    sets.push(format!("sampling.plants={n}"));
+    let scn = edfj_mc::scenario::load_file(Path::new(file), &sets).unwrap();
+    let plan = edfj_mc::campaign::CampaignPlan::from_scenario(&scn).unwrap();
+    (0..n).map(|k| plan.plant(&scn, k).unwrap().1).collect()
+}
+
+/// Overrides of `scenarios/paper-mc.toml` under which part of the plants diverge: Ξ̂a
+/// adaptation gains above ≈ 0.3 destabilise the loop within milliseconds, mixed with stable
+/// plants of different horizons so that lanes are refilled at different times.
+pub const DIVERGING: [&str; 4] = [
+    "simulation.t_end=0.08",
+    "simulation.t_settle=0.01",
+    "uncertainty.\"controller.gamma2\"={ dist = \"uniform\", low = 0.0, high = 0.6, shared = true }",
+    "uncertainty.\"simulation.t_end\"={ dist = \"uniform\", low = 0.01, high = 0.08 }",
+];
+
+/// Bit patterns of everything a run reports (any NaN equal to any NaN: the sign and payload
+/// of a NaN depend on which operand an instruction passes through).
+pub fn run_bits(o: &edfj_mc::sim::run::RunOutput) -> Vec<u64> {
+    let canonical = |x: &f64| if x.is_nan() { f64::NAN } else { *x }.to_bits();
+    let m = &o.metrics;
+    let mut v: Vec<u64> = [m.e_max, m.e_ult, m.e_rms, m.u_max, m.i_max, m.g_hat_end]
+        .iter()
+        .flatten()
+        .map(canonical)
+        .collect();
+    v.push(m.diverged as u64);
+    v.push(m.t_diverged.map_or(u64::MAX, f64::to_bits));
+    v.push(m.steps as u64);
+    v.extend(o.final_state.iter().map(canonical));
+    v
+}
+
+/// `edfj-mc run` of 29 plants of paper-mc (not a multiple of any lane width, so the last
+/// pack of every chunk is padded) with a short horizon into `out`, on the CPU with `extra`
+/// flags; the process's output.
+pub fn run_small_campaign(out: &Path, extra: &[&str]) -> std::process::Output {
+    bin()
+        .args([
+            "run",
+            "scenarios/paper-mc.toml",
+            "--out",
+            out.to_str().unwrap(),
+            "--plants",
+            "29",
+            "--set",
+            "simulation.t_end=0.05",
+            "--set",
+            "simulation.t_settle=0.02",
+            "--backend",
+            "cpu",
+        ])
+        .args(extra)
+        .output()
+        .unwrap()
+}

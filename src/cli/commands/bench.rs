@@ -9,6 +9,7 @@ use crate::cli::args::{BackendKind, BenchArgs};
 use crate::cli::error::CliError;
 use crate::model::params::RunParams;
 use crate::scenario::{load_file, load_str};
+use crate::sim::lanes::{Isa, LaneConfig};
 
 /// Runs the command.
 pub fn run(a: BenchArgs) -> Result<(), CliError> {
@@ -40,7 +41,8 @@ pub fn run(a: BenchArgs) -> Result<(), CliError> {
 
 /// The CPU rows: in f64 the scalar reference path (`lanes` 1), then the lane path
 /// (`--cpu-lanes`, default the widest the processor runs; skipped with `--cpu-lanes 1`), and
-/// the scalar path in f32; each on one core, then on all `cores`. One core integrates one
+/// in f32 the scalar path, then the 8 f32 lanes (with AVX2; skipped with `--cpu-lanes 1`);
+/// each on one core, then on all `cores`. One core integrates one
 /// plant on the scalar path and two packs on the lane path; all cores integrate
 /// `--plants` (default 8 plants per core on the scalar path, two packs per core on the lane
 /// path).
@@ -48,8 +50,16 @@ fn cpu_rows(a: &BenchArgs, p: &RunParams, cores: usize) -> Result<Vec<BenchRow>,
     let mut rows = Vec::new();
     for precision in [Precision::F64, Precision::F32] {
         let mut widths = vec![Some(1)];
-        if precision == Precision::F64 && a.cpu_lanes != Some(1) {
-            widths.push(a.cpu_lanes);
+        if a.cpu_lanes != Some(1) {
+            match precision {
+                Precision::F64 => widths.push(a.cpu_lanes),
+                // The f32 lanes come 8 to a vector; measured where they are vector code.
+                Precision::F32 => {
+                    if LaneConfig::f32(8).is_ok_and(|c| c.isa != Isa::Portable) {
+                        widths.push(Some(8));
+                    }
+                }
+            }
         }
         for lanes in widths {
             for threads in [1, cores] {

@@ -96,9 +96,9 @@ pub fn cpu_with_lanes(
                 "--cpu-lanes {n}: expected 1 (scalar), 4 or 8"
             )));
         }
-        if n > 1 && precision == Precision::F32 {
+        if n == 4 && precision == Precision::F32 {
             return Err(CliError::BadInput(format!(
-                "--cpu-lanes {n}: the lane path is f64 only (use --cpu-lanes 1 with --precision f32)"
+                "--cpu-lanes {n}: f32 lanes come 8 to a vector (use --cpu-lanes 8 or 1 with --precision f32)"
             )));
         }
     }

@@ -7,7 +7,7 @@ use crate::backend::{Backend, Precision};
 use crate::campaign::manifest::{self, Command, Manifest, ReplayRecord};
 use crate::campaign::table::{self, Row};
 use crate::campaign::Campaign;
-use crate::cli::args::{BackendArgs, BackendKind, ReplayArgs};
+use crate::cli::args::{BackendArgs, BackendKind, PrecisionArg, ReplayArgs};
 use crate::cli::error::{io_err, CliError};
 use crate::metric::column_values;
 use crate::model::params::RunParams;
@@ -181,13 +181,20 @@ fn replay_backend(a: &ReplayArgs, stored: &Manifest) -> Result<Box<dyn Backend>,
         ),
         (None, _) => None,
     };
+    // Traced runs take the scalar path whatever the width, in the arithmetic of the path the
+    // campaign ran on: the f64 default is the lanes'; an f32 campaign of the lane path (its
+    // device names the f32 lanes) replays in theirs.
+    let f32_lanes = backend_kind == BackendKind::Cpu
+        && precision == Some(PrecisionArg::F32)
+        && stored
+            .device
+            .contains(crate::backend::cpu::F32_LANES_DEVICE);
     select_backend(&BackendArgs {
         backend: backend_kind,
         precision,
         adapter: a.adapter.clone(),
         threads: 1,
-        // Traced runs take the scalar path whatever the width.
-        cpu_lanes: None,
+        cpu_lanes: f32_lanes.then_some(8),
         gpu_lanes: None,
     })
 }

@@ -1,60 +1,75 @@
-//! The lane types, defined once by [`lane_type!`]: element-wise loops over the lanes, stored
-//! either as a plain array or as an x86 vector register type (see [`super`] for why the
-//! storage matters), with masks of one `bool` per lane.
+//! The lane types, defined once by [`lane_type!`] (with [`lane_math!`] for what differs
+//! between f64 and f32 lanes): element-wise loops over the lanes, stored either as a plain
+//! array or as an x86 vector register type (see [`super`] for why the storage matters), with
+//! masks of one `bool` per lane.
 
-/// How a lane type keeps its `N` values: as `[f64; N]` or as a vector register type of the
-/// same size (a reinterpretation, no intrinsic).
-pub trait Store<const N: usize>: Copy {
+/// How a lane type keeps its `N` values of element type `E`: as `[E; N]` or as a vector
+/// register type of the same size (a reinterpretation, no intrinsic).
+pub trait Store<E, const N: usize>: Copy {
     /// The values.
-    fn to_array(self) -> [f64; N];
+    fn to_array(self) -> [E; N];
     /// From values.
-    fn from_array(a: [f64; N]) -> Self;
+    fn from_array(a: [E; N]) -> Self;
 }
 
-impl<const N: usize> Store<N> for [f64; N] {
+impl<E: Copy, const N: usize> Store<E, N> for [E; N] {
     #[inline(always)]
-    fn to_array(self) -> [f64; N] {
+    fn to_array(self) -> [E; N] {
         self
     }
     #[inline(always)]
-    fn from_array(a: [f64; N]) -> Self {
+    fn from_array(a: [E; N]) -> Self {
         a
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 macro_rules! register_store {
-    ($reg:ty, $n:literal) => {
-        impl Store<$n> for $reg {
+    ($reg:ty, $e:ty, $n:literal) => {
+        impl Store<$e, $n> for $reg {
             #[inline(always)]
-            fn to_array(self) -> [f64; $n] {
+            fn to_array(self) -> [$e; $n] {
                 // SAFETY: same size, and every bit pattern is valid for both types. No
                 // intrinsic is involved, so no instruction set is needed.
-                unsafe { std::mem::transmute::<$reg, [f64; $n]>(self) }
+                unsafe { std::mem::transmute::<$reg, [$e; $n]>(self) }
             }
             #[inline(always)]
-            fn from_array(a: [f64; $n]) -> Self {
+            fn from_array(a: [$e; $n]) -> Self {
                 // SAFETY: as above.
-                unsafe { std::mem::transmute::<[f64; $n], $reg>(a) }
+                unsafe { std::mem::transmute::<[$e; $n], $reg>(a) }
             }
         }
     };
 }
 
 #[cfg(target_arch = "x86_64")]
-register_store!(core::arch::x86_64::__m256d, 4);
+register_store!(core::arch::x86_64::__m256d, f64, 4);
 #[cfg(target_arch = "x86_64")]
-register_store!(core::arch::x86_64::__m512d, 8);
+register_store!(core::arch::x86_64::__m512d, f64, 8);
 #[cfg(target_arch = "x86_64")]
-register_store!([core::arch::x86_64::__m256d; 2], 8);
+register_store!([core::arch::x86_64::__m256d; 2], f64, 8);
+#[cfg(target_arch = "x86_64")]
+register_store!(core::arch::x86_64::__m256, f32, 8);
 
-/// Defines a lane type `$name` of `$n` f64 lanes kept in `$store`, its mask `$mask`, and its
-/// [`Real`](crate::real::Real), [`KernelReal`](crate::real::kernels::KernelReal) and
-/// [`Lanes`](super::Lanes) implementations, all element-wise. `$opaque_exp`: whether exp
-/// reads its constants through a pointer the compiler cannot see through (see
-/// `exp_constants`).
+/// A lane type's exp, sin and cos, which differ between f64 and f32 lanes
+/// ([`lane_math!`]); [`lane_type!`]'s `Real` implementation calls them.
+pub trait LaneMath: Sized {
+    /// e^x.
+    fn lane_exp(self) -> Self;
+    /// e^x for x ≤ 0 or NaN ([`Real::exp_nonpositive`](crate::real::Real::exp_nonpositive)).
+    fn lane_exp_nonpositive(self) -> Self;
+    /// sin x.
+    fn lane_sin(self) -> Self;
+    /// cos x.
+    fn lane_cos(self) -> Self;
+}
+
+/// Defines a lane type `$name` of `$n` lanes of `$e` (f64 or f32) kept in `$store`, its mask
+/// `$mask`, and its [`Real`](crate::real::Real) and [`Lanes`](super::Lanes) implementations,
+/// all element-wise; `$twin` is the scalar type that computes one lane bit for bit. The
+/// element's exp, sin and cos ([`LaneMath`]) come from [`lane_math!`].
 macro_rules! lane_type {
-    ($name:ident, $mask:ident, $n:literal, $store:ty, $isa:expr, $opaque_exp:literal, $doc:literal) => {
+    ($name:ident, $mask:ident, $n:literal, $e:ident, $store:ty, $isa:expr, $twin:ty, $doc:literal) => {
         #[doc = $doc]
         #[derive(Clone, Copy)]
         #[repr(transparent)]
@@ -67,32 +82,32 @@ macro_rules! lane_type {
         impl $name {
             /// The lanes as an array.
             #[inline(always)]
-            pub fn to_array(self) -> [f64; $n] {
+            pub fn to_array(self) -> [$e; $n] {
                 $crate::real::lanes::elementwise::Store::to_array(self.0)
             }
             /// A vector from its lanes.
             #[inline(always)]
-            pub fn from_array(a: [f64; $n]) -> Self {
+            pub fn from_array(a: [$e; $n]) -> Self {
                 Self($crate::real::lanes::elementwise::Store::from_array(a))
             }
             /// The lanes in place: one load or store per lane rather than a round trip of the
             /// whole vector through an array (which stalls store forwarding).
             #[inline(always)]
-            fn lanes(&self) -> &[f64; $n] {
-                const { assert!(std::mem::size_of::<$store>() == 8 * $n) };
-                // SAFETY: the storage is `$n` f64 in lane order (an array, or a register type
-                // of the same size whose `to_array` is a transmute), aligned at least as an
-                // f64, and every bit pattern is valid for both views.
-                unsafe { &*(self as *const Self as *const [f64; $n]) }
+            fn lanes(&self) -> &[$e; $n] {
+                const { assert!(std::mem::size_of::<$store>() == std::mem::size_of::<[$e; $n]>()) };
+                // SAFETY: the storage is `$n` values of `$e` in lane order (an array, or a
+                // register type of the same size whose `to_array` is a transmute), aligned at
+                // least as one `$e`, and every bit pattern is valid for both views.
+                unsafe { &*(self as *const Self as *const [$e; $n]) }
             }
             /// [`Self::lanes`], mutable.
             #[inline(always)]
-            fn lanes_mut(&mut self) -> &mut [f64; $n] {
+            fn lanes_mut(&mut self) -> &mut [$e; $n] {
                 // SAFETY: as in `lanes`.
-                unsafe { &mut *(self as *mut Self as *mut [f64; $n]) }
+                unsafe { &mut *(self as *mut Self as *mut [$e; $n]) }
             }
             #[inline(always)]
-            fn map(self, f: impl Fn(f64) -> f64) -> Self {
+            fn map(self, f: impl Fn($e) -> $e) -> Self {
                 let a = self.to_array();
                 let mut o = [0.0; $n];
                 for i in 0..$n {
@@ -101,7 +116,7 @@ macro_rules! lane_type {
                 Self::from_array(o)
             }
             #[inline(always)]
-            fn zip(self, b: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+            fn zip(self, b: Self, f: impl Fn($e, $e) -> $e) -> Self {
                 let (a, b) = (self.to_array(), b.to_array());
                 let mut o = [0.0; $n];
                 for i in 0..$n {
@@ -109,36 +124,8 @@ macro_rules! lane_type {
                 }
                 Self::from_array(o)
             }
-            /// [`crate::real::kernels::EXP_FMA_CONSTANTS`], one vector each. With
-            /// `$opaque_exp` the table's address goes through `black_box`, so that the
-            /// compiler cannot replace its loads by constants: exp's fused multiply-adds then
-            /// take them as memory operands, where AVX2 would otherwise broadcast each from
-            /// a scalar constant (`vbroadcastsd`, about 17 per call; AVX-512 folds the
-            /// broadcast into the operation). The same bits either way.
             #[inline(always)]
-            fn exp_constants() -> &'static [Self; $crate::real::kernels::EXP_FMA_LEN] {
-                #[repr(C, align(64))]
-                struct Table([[f64; $n]; $crate::real::kernels::EXP_FMA_LEN]);
-                static TABLE: Table = {
-                    let mut t = [[0.0; $n]; $crate::real::kernels::EXP_FMA_LEN];
-                    let mut i = 0;
-                    while i < $crate::real::kernels::EXP_FMA_LEN {
-                        t[i] = [$crate::real::kernels::EXP_FMA_CONSTANTS[i]; $n];
-                        i += 1;
-                    }
-                    Table(t)
-                };
-                const { assert!(std::mem::size_of::<Self>() == 8 * $n) };
-                const { assert!(std::mem::align_of::<Self>() <= 64 && (8 * $n) % std::mem::align_of::<Self>() == 0) };
-                let p: *const Table = &TABLE;
-                let p = if $opaque_exp { std::hint::black_box(p) } else { p };
-                // SAFETY: `Table` is EXP_FMA_LEN rows of `$n` f64, each row the bytes of one `Self`
-                // (same size; the rows are aligned for `Self`, asserted above), and every bit
-                // pattern is valid for `Self`. The static lives for the whole program.
-                unsafe { &*(p as *const [Self; $crate::real::kernels::EXP_FMA_LEN]) }
-            }
-            #[inline(always)]
-            fn cmp(self, b: Self, f: impl Fn(f64, f64) -> bool) -> $mask {
+            fn cmp(self, b: Self, f: impl Fn($e, $e) -> bool) -> $mask {
                 let (a, b) = (self.to_array(), b.to_array());
                 let mut o = [false; $n];
                 for i in 0..$n {
@@ -208,7 +195,7 @@ macro_rules! lane_type {
             type Mask = $mask;
             #[inline(always)]
             fn c(x: f64) -> Self {
-                Self::from_array([x; $n])
+                Self::from_array([x as $e; $n])
             }
             #[inline(always)]
             fn invalid() -> Self {
@@ -216,27 +203,27 @@ macro_rules! lane_type {
             }
             #[inline(always)]
             fn exp(self) -> Self {
-                $crate::real::kernels::exp_fma_with(self, Self::exp_constants(), false)
+                $crate::real::lanes::elementwise::LaneMath::lane_exp(self)
             }
             #[inline(always)]
             fn exp_nonpositive(self) -> Self {
-                $crate::real::kernels::exp_fma_with(self, Self::exp_constants(), true)
+                $crate::real::lanes::elementwise::LaneMath::lane_exp_nonpositive(self)
             }
             #[inline(always)]
             fn sin(self) -> Self {
-                $crate::real::kernels::sin(self)
+                $crate::real::lanes::elementwise::LaneMath::lane_sin(self)
             }
             #[inline(always)]
             fn cos(self) -> Self {
-                $crate::real::kernels::cos(self)
+                $crate::real::lanes::elementwise::LaneMath::lane_cos(self)
             }
             #[inline(always)]
             fn sqrt(self) -> Self {
-                self.map(f64::sqrt)
+                self.map($e::sqrt)
             }
             #[inline(always)]
             fn abs(self) -> Self {
-                self.map(f64::abs)
+                self.map($e::abs)
             }
             #[inline(always)]
             fn gt(self, other: Self) -> $mask {
@@ -258,6 +245,126 @@ macro_rules! lane_type {
             #[inline(always)]
             fn any(m: $mask) -> bool {
                 m.0.iter().fold(false, |a, &b| a | b)
+            }
+        }
+
+        impl $crate::real::lanes::Lanes for $name {
+            const N: usize = $n;
+            const ISA: $crate::real::lanes::Isa = $isa;
+            type Twin = $twin;
+            #[inline(always)]
+            fn lane(&self, j: usize) -> f64 {
+                f64::from(self.lanes()[j])
+            }
+            #[inline(always)]
+            fn set_lane(&mut self, j: usize, v: f64) {
+                self.lanes_mut()[j] = v as $e;
+            }
+            #[inline(always)]
+            fn mask_lane(m: $mask, j: usize) -> bool {
+                m.0[j]
+            }
+            #[inline(always)]
+            fn insane(plant: &[Self], rest: &[&[Self]], bound: f64) -> $mask {
+                // 0·v is 0 for finite v and NaN otherwise, so the sum is NaN exactly where
+                // some v is not finite (four partial sums keep the additions independent;
+                // any order gives 0 or NaN). max |v| over the plant states catches the
+                // bound (a NaN there is caught by the sum), compared in f64 so that the
+                // bound need not be representable in `$e`.
+                use $crate::real::Real;
+                let zero = Self::c(0.0);
+                let mut fin = [zero; 4];
+                let mut big = [0.0; $n];
+                for v in plant {
+                    fin[0] += zero * *v;
+                    let a = v.abs().to_array();
+                    for i in 0..$n {
+                        big[i] = if a[i] > big[i] { a[i] } else { big[i] };
+                    }
+                }
+                for part in rest {
+                    for (k, v) in part.iter().enumerate() {
+                        fin[k % 4] += zero * *v;
+                    }
+                }
+                let fin = ((fin[0] + fin[1]) + (fin[2] + fin[3])).to_array();
+                let mut o = [false; $n];
+                for i in 0..$n {
+                    o[i] = fin[i] != 0.0 || f64::from(big[i]) > bound;
+                }
+                $mask(o)
+            }
+        }
+    };
+}
+
+/// exp, sin and cos of a lane type ([`LaneMath`]) and, for f64 lanes, the
+/// [`KernelReal`](crate::real::kernels::KernelReal) helpers the shared kernels need.
+///
+/// - `f64`: exp is [`exp_fma_with`](crate::real::kernels::exp_fma_with) with its constants
+///   read from a static table of vectors (`$opaque_exp`: through a pointer the compiler cannot
+///   see through, see `exp_constants`); sin and cos the shared f64 kernels.
+/// - `f32`: exp is [`exp_f32`](crate::real::kernels::exp_f32); sin and cos are the f64
+///   kernels on `$wide` (the f64 lane type of the same width and instruction set), rounded
+///   to f32 once.
+macro_rules! lane_math {
+    (f64, $name:ident, $mask:ident, $n:literal, $opaque_exp:literal) => {
+        impl $name {
+            /// [`crate::real::kernels::EXP_FMA_CONSTANTS`], one vector each. With
+            /// `$opaque_exp` the table's address goes through `black_box`, so that the
+            /// compiler cannot replace its loads by constants: exp's fused multiply-adds then
+            /// take them as memory operands, where AVX2 would otherwise broadcast each from
+            /// a scalar constant (`vbroadcastsd`, about 17 per call; AVX-512 folds the
+            /// broadcast into the operation). The same bits either way.
+            #[inline(always)]
+            fn exp_constants() -> &'static [Self; $crate::real::kernels::EXP_FMA_LEN] {
+                #[repr(C, align(64))]
+                struct Table([[f64; $n]; $crate::real::kernels::EXP_FMA_LEN]);
+                static TABLE: Table = {
+                    let mut t = [[0.0; $n]; $crate::real::kernels::EXP_FMA_LEN];
+                    let mut i = 0;
+                    while i < $crate::real::kernels::EXP_FMA_LEN {
+                        t[i] = [$crate::real::kernels::EXP_FMA_CONSTANTS[i]; $n];
+                        i += 1;
+                    }
+                    Table(t)
+                };
+                const { assert!(std::mem::size_of::<Self>() == 8 * $n) };
+                const {
+                    assert!(
+                        std::mem::align_of::<Self>() <= 64
+                            && (8 * $n) % std::mem::align_of::<Self>() == 0
+                    )
+                };
+                let p: *const Table = &TABLE;
+                let p = if $opaque_exp {
+                    std::hint::black_box(p)
+                } else {
+                    p
+                };
+                // SAFETY: `Table` is EXP_FMA_LEN rows of `$n` f64, each row the bytes of one `Self`
+                // (same size; the rows are aligned for `Self`, asserted above), and every bit
+                // pattern is valid for `Self`. The static lives for the whole program.
+                unsafe { &*(p as *const [Self; $crate::real::kernels::EXP_FMA_LEN]) }
+            }
+        }
+
+        impl $crate::real::lanes::elementwise::LaneMath for $name {
+            #[inline(always)]
+            fn lane_exp(self) -> Self {
+                $crate::real::kernels::exp_fma_with(self, Self::exp_constants(), false)
+            }
+            #[inline(always)]
+            fn lane_exp_nonpositive(self) -> Self {
+                $crate::real::kernels::exp_fma_with(self, Self::exp_constants(), true)
+            }
+            #[inline(always)]
+            fn lane_sin(self) -> Self {
+                $crate::real::kernels::sin(self)
+            }
+            #[inline(always)]
+            fn lane_cos(self) -> Self {
+                $crate::real::kernels::cos(self)
             }
         }
 
@@ -289,50 +396,63 @@ macro_rules! lane_type {
                 Self::from_array(o)
             }
         }
-
-        impl $crate::real::lanes::Lanes for $name {
-            const N: usize = $n;
-            const ISA: $crate::real::lanes::Isa = $isa;
+    };
+    (f32, $name:ident, $n:literal, $wide:ty) => {
+        impl $name {
+            /// The lanes widened to f64 (exact).
             #[inline(always)]
-            fn lane(&self, j: usize) -> f64 {
-                self.lanes()[j]
-            }
-            #[inline(always)]
-            fn set_lane(&mut self, j: usize, v: f64) {
-                self.lanes_mut()[j] = v;
-            }
-            #[inline(always)]
-            fn mask_lane(m: $mask, j: usize) -> bool {
-                m.0[j]
-            }
-            #[inline(always)]
-            fn insane(plant: &[Self], rest: &[&[Self]], bound: f64) -> $mask {
-                // 0·v is 0 for finite v and NaN otherwise, so the sum is NaN exactly where
-                // some v is not finite (four partial sums keep the additions independent;
-                // any order gives 0 or NaN). max |v| over the plant states catches the
-                // bound (a NaN there is caught by the sum).
-                use $crate::real::Real;
-                let zero = Self::c(0.0);
-                let mut fin = [zero; 4];
-                let mut big = [0.0; $n];
-                for v in plant {
-                    fin[0] += zero * *v;
-                    let a = v.abs().to_array();
-                    for i in 0..$n {
-                        big[i] = if a[i] > big[i] { a[i] } else { big[i] };
-                    }
-                }
-                for part in rest {
-                    for (k, v) in part.iter().enumerate() {
-                        fin[k % 4] += zero * *v;
-                    }
-                }
-                let fin = ((fin[0] + fin[1]) + (fin[2] + fin[3])).to_array();
-                let mut o = [false; $n];
+            fn widen(self) -> $wide {
+                let a = self.to_array();
+                let mut o = [0.0f64; $n];
                 for i in 0..$n {
-                    o[i] = fin[i] != 0.0 || big[i] > bound;
+                    o[i] = f64::from(a[i]);
                 }
-                $mask(o)
+                <$wide>::from_array(o)
+            }
+            /// f64 lanes rounded to f32 (to nearest, as `as f32`).
+            #[inline(always)]
+            fn narrow(v: $wide) -> Self {
+                let a = v.to_array();
+                let mut o = [0.0f32; $n];
+                for i in 0..$n {
+                    o[i] = a[i] as f32;
+                }
+                Self::from_array(o)
+            }
+        }
+
+        impl $crate::real::lanes::elementwise::LaneMath for $name {
+            #[inline(always)]
+            fn lane_exp(self) -> Self {
+                $crate::real::kernels::exp_f32(self)
+            }
+            #[inline(always)]
+            fn lane_exp_nonpositive(self) -> Self {
+                $crate::real::kernels::exp_f32(self)
+            }
+            #[inline(always)]
+            fn lane_sin(self) -> Self {
+                Self::narrow($crate::real::kernels::sin(self.widen()))
+            }
+            #[inline(always)]
+            fn lane_cos(self) -> Self {
+                Self::narrow($crate::real::kernels::cos(self.widen()))
+            }
+        }
+
+        impl $crate::real::kernels::KernelF32 for $name {
+            #[inline(always)]
+            fn pow2i_f32(k: Self) -> Self {
+                k.map($crate::real::kernels::pow2i_f32_bits)
+            }
+            #[inline(always)]
+            fn mul_add_f32(self, a: Self, b: Self) -> Self {
+                let (x, a, b) = (self.to_array(), a.to_array(), b.to_array());
+                let mut o = [0.0; $n];
+                for i in 0..$n {
+                    o[i] = f32::mul_add(x[i], a[i], b[i]);
+                }
+                Self::from_array(o)
             }
         }
     };

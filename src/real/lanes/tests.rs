@@ -1,9 +1,10 @@
-//! Each lane type's kernels and divergence test against the scalar ones, bit for bit, on
-//! every type this processor can run (exp, and exp of non-positive arguments, against
-//! [`crate::real::kernels::exp_fma`], the lanes' exp; sin and cos against `f64`'s).
+//! Each lane type's kernels and divergence test against its scalar twin's, bit for bit, on
+//! every type this processor can run (f64 lanes: exp, and exp of non-positive arguments,
+//! against [`crate::real::kernels::exp_fma`], the lanes' exp, sin and cos against `f64`'s;
+//! f32 lanes against `LaneF32`).
 
 use super::*;
-use crate::real::Real;
+use crate::real::{Real, Scalar};
 use rand::{Rng, SeedableRng};
 
 /// Random arguments: moderate, large, beyond the reduction's range, and special values.
@@ -28,58 +29,59 @@ fn arguments(rng: &mut impl Rng) -> f64 {
     }
 }
 
-/// Lane j of exp, sin, cos, and the divergence test equal the scalar results.
+/// Lane j of exp, sin, cos, exp of non-positive arguments, and the divergence test equal
+/// the results of the lane type's scalar twin (`LaneF64`, whose exp is `exp_fma` and whose
+/// sin and cos are `f64`'s, or `LaneF32`) on lane j's argument.
 fn check<L: Lanes>(seed: u64) {
+    type T<L> = <L as Lanes>::Twin;
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
     for trial in 0..5_000 {
         let mut v = L::zero();
-        let mut a = [0.0; 8];
-        for (j, x) in a.iter_mut().enumerate().take(L::N) {
-            *x = arguments(&mut rng);
-            v.set_lane(j, *x);
+        for j in 0..L::N {
+            v.set_lane(j, arguments(&mut rng));
         }
         // −|x| (NaN stays NaN): the arguments `exp_nonpositive` is promised.
-        let mut vn = L::zero();
-        for (j, &x) in a.iter().enumerate().take(L::N) {
-            vn.set_lane(j, -x.abs());
-        }
-        type Pair<L> = (&'static str, fn(L) -> L, fn(f64) -> f64);
+        let vn = -v.abs();
+        type Pair<L> = (&'static str, fn(L) -> L, fn(T<L>) -> T<L>);
         let fs: [(Pair<L>, bool); 4] = [
-            (("exp", L::exp, crate::real::kernels::exp_fma::<f64>), false),
-            (("sin", L::sin, <f64 as Real>::sin), false),
-            (("cos", L::cos, <f64 as Real>::cos), false),
+            (("exp", L::exp, <T<L> as Real>::exp), false),
+            (("sin", L::sin, <T<L> as Real>::sin), false),
+            (("cos", L::cos, <T<L> as Real>::cos), false),
             (
                 (
                     "exp_nonpositive",
                     L::exp_nonpositive,
-                    crate::real::kernels::exp_fma::<f64>,
+                    <T<L> as Real>::exp_nonpositive,
                 ),
                 true,
             ),
         ];
         for ((name, fv, f1), nonpositive) in fs {
-            let r = fv(if nonpositive { vn } else { v });
-            for (j, &x) in a.iter().enumerate().take(L::N) {
-                let x = if nonpositive { -x.abs() } else { x };
+            let arg = if nonpositive { vn } else { v };
+            let r = fv(arg);
+            for j in 0..L::N {
+                let x = arg.lane(j);
                 // Bit for bit, except that any NaN equals any NaN (the sign and payload of a
                 // NaN result depend on which operand an instruction passes through).
                 let canonical = |y: f64| if y.is_nan() { f64::NAN } else { y }.to_bits();
                 assert_eq!(
                     canonical(r.lane(j)),
-                    canonical(f1(x)),
-                    "{name}({x:e}) in lane {j} of {:?} (trial {trial})",
-                    L::ISA
+                    canonical(f1(<T<L> as Real>::c(x)).f64()),
+                    "{name}({x:e}) in lane {j} of {:?} {} (trial {trial})",
+                    L::ISA,
+                    <T<L> as Scalar>::NAME
                 );
             }
         }
         // The divergence test: a few values scaled into the bound's neighbourhood.
-        let plant = [v * L::c(1e6 / 800.0), L::c(1.0)];
+        let scaled = v * L::c(1e6 / 800.0);
+        let plant = [scaled, L::c(1.0)];
         let rest = [v];
         let m = L::insane(&plant, &[&rest], 1e6);
         for j in 0..L::N {
-            let p = [a[j] * (1e6 / 800.0), 1.0];
-            let want = p.iter().any(|x| !x.is_finite() || x.abs() > 1e6) || !a[j].is_finite();
-            assert_eq!(L::mask_lane(m, j), want, "insane, lane {j}: {}", a[j]);
+            let (p, x) = (scaled.lane(j), v.lane(j));
+            let want = !p.is_finite() || p.abs() > 1e6 || !x.is_finite();
+            assert_eq!(L::mask_lane(m, j), want, "insane, lane {j}: {x}");
         }
     }
 }
@@ -88,6 +90,7 @@ fn check<L: Lanes>(seed: u64) {
 fn portable_lanes_equal_scalar_bit_for_bit() {
     check::<portable::F64x4>(3);
     check::<portable::F64x8>(4);
+    check::<portable::F32x8>(8);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -96,6 +99,7 @@ fn avx2_lanes_equal_scalar_bit_for_bit() {
     if Isa::Avx2.available() {
         check::<avx2::F64x4>(5);
         check::<avx2::F64x8>(7);
+        check::<avx2::F32x8>(9);
     } else {
         eprintln!("no AVX2: skipped");
     }
