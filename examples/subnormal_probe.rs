@@ -110,6 +110,21 @@ impl Real for P {
         }
     }
     #[track_caller]
+    fn exp_nonpositive_flushed(self) -> P {
+        if lanes() {
+            unary(self, "exp", kernels::exp_f32_cut::<f32>)
+        } else {
+            unary(self, "exp", f32::exp)
+        }
+    }
+    fn flush_tiny(self) -> P {
+        if lanes() {
+            P(edfj_mc::real::Real::flush_tiny(LaneF32(self.0)).0)
+        } else {
+            self
+        }
+    }
+    #[track_caller]
     fn sin(self) -> P {
         if lanes() {
             unary(self, "sin", |x| kernels::sin::<f64>(f64::from(x)) as f32)

@@ -111,6 +111,21 @@ pub trait Real:
     fn exp_nonpositive(self) -> Self {
         self.exp()
     }
+    /// x, or 0 where |x| < [`kernels::FLUSH_TINY_F32`] (2⁻⁴⁰) in the f32 lane arithmetic
+    /// (the f32 lane types and `LaneF32`), which would otherwise meet subnormal numbers in
+    /// products of such values; x itself for every other type.
+    #[inline(always)]
+    fn flush_tiny(self) -> Self {
+        self
+    }
+    /// [`Real::exp_nonpositive`] with results below the bound of [`Real::flush_tiny`] taken
+    /// as 0, for the networks' Gaussians: in the f32 lane arithmetic 0 for
+    /// x < [`kernels::EXP_F32_CUT`] (−40 ln 2, where e^x < 2⁻⁴⁰, [`kernels::exp_f32_cut`]);
+    /// `exp_nonpositive` itself for every other type.
+    #[inline(always)]
+    fn exp_nonpositive_flushed(self) -> Self {
+        self.exp_nonpositive()
+    }
     /// sin x.
     fn sin(self) -> Self;
     /// cos x.

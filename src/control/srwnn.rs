@@ -43,7 +43,7 @@ pub fn slot_forward<T: Real>(x: T, mu: T, a: T, m: T, d: T, theta: T) -> SlotFwd
             let u = x + theta * mu;
             let inv_d = T::one() / d;
             let z = (u - m) * inv_d;
-            let e = (-T::c(0.5) * z * z).exp_nonpositive();
+            let e = (-T::c(0.5) * z * z).exp_nonpositive_flushed();
             SlotFwd {
                 z,
                 inv_d,
@@ -63,7 +63,7 @@ pub fn slot_theta<T: Real>(x: T, mu: T, f: &SlotFwd<T>, p: T, wout: T) -> [T; 4]
         0,
         #[inline(always)]
         || {
-            let g = wout * p * f.dphi * f.inv_d;
+            let g = (wout * p * f.dphi * f.inv_d).flush_tiny();
             [x, -g, -g * f.z, g * mu]
         },
     )
@@ -88,7 +88,7 @@ pub fn combine<T: Real, const N: usize>(phi: &[T; N], ax: &[T; N], wout: T) -> (
             for k in 1..N {
                 prefix[k] = prefix[k - 1] * phi[k - 1];
             }
-            let big_phi = prefix[N - 1] * phi[N - 1];
+            let big_phi = (prefix[N - 1] * phi[N - 1]).flush_tiny();
             let mut lin = T::zero();
             for a in ax {
                 lin += *a;
@@ -109,7 +109,7 @@ pub fn slot_memory<T: Real>(x: T, mu: T, m: T, d: T, theta: T) -> T {
         || {
             let u = x + theta * mu;
             let z = (u - m) / d;
-            -z * (-T::c(0.5) * z * z).exp_nonpositive()
+            -z * (-T::c(0.5) * z * z).exp_nonpositive_flushed()
         },
     )
 }
@@ -181,11 +181,13 @@ pub fn output_theta_with<T: Real, const N: usize>(
     );
     let wout = w[w_out(N)];
     let (y, big_phi, prefix) = combine(&phi, &ax, wout);
-    // P_k = prefix[k] · suffix[k+1], without division.
+    // P_k = prefix[k] · suffix[k+1], without division. P_k and w enter the products g of
+    // `slot_theta` flushed (`Real::flush_tiny`), so that g's factors stay normal in f32.
+    let wout_g = wout.flush_tiny();
     let mut suffix = T::one();
     for k in (0..N).rev() {
-        let p = prefix[k] * suffix;
-        let [ta, tm, td, tt] = slot_theta(x[k], mu[k], &f[k], p, wout);
+        let p = (prefix[k] * suffix).flush_tiny();
+        let [ta, tm, td, tt] = slot_theta(x[k], mu[k], &f[k], p, wout_g);
         put(w_a(N, k), ta);
         put(w_m(N, k), tm);
         put(w_d(N, k), td);

@@ -391,6 +391,10 @@ const EXP_F32_P: [f64; 6] = [
     1.666_666_545_9e-1,
     5.000_000_120_1e-1,
 ];
+/// [`Real::flush_tiny`]'s bound, 2⁻⁴⁰: a product of three values at or above it is normal
+/// in f32 (2⁻¹²⁰ > 2⁻¹²⁶), and a value below it is under 2⁻¹⁶ ulp of any value of order 1.
+pub const FLUSH_TINY_F32: f64 = 9.094_947_017_729_282e-13;
+
 /// The smallest k for which [`exp_f32`] gives y·2^k: below it, 0 (y·2^k could be
 /// subnormal there, and subnormal numbers are slow on some processors).
 const EXP_F32_K_MIN: f64 = -125.0;
@@ -405,6 +409,16 @@ pub fn exp_f32<T: KernelF32>(x: T) -> T {
     let x = T::select(x.gt(T::c(EXP_F32_HI)), T::c(EXP_F32_HI), x);
     let x = T::select(x.lt(T::c(EXP_F32_LO)), T::c(EXP_F32_LO), x);
     let k = x.mul_add_f32(T::c(std::f64::consts::LOG2_E), T::c(TO_INT_F32)) - T::c(TO_INT_F32);
+    let tiny = k.lt(T::c(EXP_F32_K_MIN));
+    let e = exp_f32_reduced(x, k, T::select(tiny, T::zero(), k));
+    T::select(tiny, T::zero(), e)
+}
+
+/// e^x as (2y)·2^(k_pow−1) for the integer k = round(x/ln 2), y = e^r, r = x − k ln 2
+/// (Cephes' `expf` reduction and polynomial); k_pow is k, or 0 where the caller replaces the
+/// result (so that 2^(k_pow−1) stays normal).
+#[inline(always)]
+fn exp_f32_reduced<T: KernelF32>(x: T, k: T, k_pow: T) -> T {
     let r = (-k).mul_add_f32(T::c(EXP_F32_LN2_HI), x);
     let r = (-k).mul_add_f32(T::c(EXP_F32_LN2_LO), r);
     let mut p = T::c(EXP_F32_P[0]);
@@ -412,11 +426,26 @@ pub fn exp_f32<T: KernelF32>(x: T) -> T {
         p = p.mul_add_f32(r, T::c(*c));
     }
     let y = p.mul_add_f32(r * r, r) + T::one();
-    let tiny = k.lt(T::c(EXP_F32_K_MIN));
-    let k = T::select(tiny, T::zero(), k);
-    let e = (y + y) * T::pow2i_f32(k - T::one());
-    T::select(tiny, T::zero(), e)
+    (y + y) * T::pow2i_f32(k_pow - T::one())
 }
+
+/// [`exp_f32`] for x ≤ 0 (or NaN) with results below 2⁻⁴⁰ taken as 0: 0 for
+/// x < [`EXP_F32_CUT`], `exp_f32(x)` bit for bit from there to 0 (unspecified for x > 0).
+/// The f32 lanes' e^(−z²/2) ([`Real::exp_nonpositive_flushed`]): the networks' products of
+/// such factors then stay normal (see [`FLUSH_TINY_F32`]). Cheaper than `exp_f32`, which
+/// clamps both ends and tests k: here one compare serves the clamp and the result's select
+/// (the clamp keeps every intermediate of a cut lane normal).
+#[inline(always)]
+pub fn exp_f32_cut<T: KernelF32>(x: T) -> T {
+    let cut = x.lt(T::c(EXP_F32_CUT));
+    let x = T::select(cut, T::c(EXP_F32_CUT), x);
+    let k = x.mul_add_f32(T::c(std::f64::consts::LOG2_E), T::c(TO_INT_F32)) - T::c(TO_INT_F32);
+    let e = exp_f32_reduced(x, k, k);
+    T::select(cut, T::zero(), e)
+}
+
+/// −40 ln 2, below which [`exp_f32_cut`] is 0 (e^x < 2⁻⁴⁰ there; as f32, −27.725887).
+pub const EXP_F32_CUT: f64 = -40.0 * std::f64::consts::LN_2;
 
 /// 2^k by its exponent bits, for integer-valued k in [−126, 127] (f32).
 #[inline(always)]
@@ -620,6 +649,37 @@ mod tests {
             low >= f32::MIN_POSITIVE,
             "exp_f32 above the flush is normal: {low:e}"
         );
+    }
+
+    /// `exp_f32_cut`: `exp_f32` bit for bit on [−40 ln 2, 0], 0 below, NaN kept, and
+    /// never below 2⁻⁴⁰ by more than an ulp where it is not 0.
+    #[test]
+    fn exp_f32_cut_is_exp_f32_above_the_cut_and_0_below() {
+        let cut = EXP_F32_CUT as f32;
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        for i in 0..400_000 {
+            let x: f32 = match i % 3 {
+                0 => rng.gen_range(cut..=0.0),
+                1 => rng.gen_range(-200.0..cut),
+                _ => cut + rng.gen_range(-4i32..=4) as f32 * 2e-6,
+            };
+            let got = exp_f32_cut::<f32>(x);
+            let want = if x < cut { 0.0 } else { exp_f32::<f32>(x) };
+            assert_eq!(
+                got.to_bits(),
+                want.to_bits(),
+                "exp_f32_cut({x:e}) = {got:e}, want {want:e}"
+            );
+            assert!(
+                got == 0.0 || got >= FLUSH_TINY_F32 as f32 * (1.0 - f32::EPSILON),
+                "exp_f32_cut({x:e}) = {got:e} is below 2^-40"
+            );
+        }
+        for x in [f32::NEG_INFINITY, -1e30, f32::MIN] {
+            assert_eq!(exp_f32_cut::<f32>(x).to_bits(), 0, "exp_f32_cut({x:e})");
+        }
+        assert_eq!(exp_f32_cut::<f32>(-0.0), 1.0, "exp_f32_cut(-0)");
+        assert!(exp_f32_cut::<f32>(f32::NAN).is_nan(), "exp_f32_cut(NaN)");
     }
 
     #[test]

@@ -26,7 +26,10 @@
 //! [`super::scalar::LaneF64`] computation on lane j of the arguments, whatever the width and
 //! the instruction set (and within 1 ulp of `f64`'s exp). In f32, exp is
 //! [`super::kernels::exp_f32`] and sin/cos are the f64 kernels rounded to f32, bit-identical
-//! to [`super::scalar::LaneF32`].
+//! to [`super::scalar::LaneF32`]; and there, alone, [`super::Real::flush_tiny`] and
+//! [`super::Real::exp_nonpositive_flushed`] take values below 2⁻⁴⁰ in the networks' products
+//! as 0, which keeps every intermediate normal (a subnormal result costs a microcode assist
+//! for the whole vector: docs/performance.md, "Eighth pass").
 //!
 //! Safety: the intrinsics of [`avx512`] and [`avx2`] need their instruction sets at run time;
 //! both modules are private to the crate for that reason.

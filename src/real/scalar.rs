@@ -112,7 +112,16 @@ impl kernels::KernelReal for f64 {
 }
 
 macro_rules! lane_scalar {
-    ($name:ident, $e:ident, $exp:expr, $sin:expr, $cos:expr, $doc:literal) => {
+    (
+        $name:ident,
+        $e:ident,
+        $exp:expr,
+        $exp_flushed:expr,
+        $flush:expr,
+        $sin:expr,
+        $cos:expr,
+        $doc:literal
+    ) => {
         #[doc = $doc]
         #[derive(Clone, Copy, Debug, PartialEq, PartialOrd, Default)]
         #[repr(transparent)]
@@ -145,6 +154,14 @@ macro_rules! lane_scalar {
             #[inline(always)]
             fn exp(self) -> Self {
                 $name($exp(self.0))
+            }
+            #[inline(always)]
+            fn flush_tiny(self) -> Self {
+                $name($flush(self.0))
+            }
+            #[inline(always)]
+            fn exp_nonpositive_flushed(self) -> Self {
+                $name($exp_flushed(self.0))
             }
             #[inline(always)]
             fn sin(self) -> Self {
@@ -220,6 +237,8 @@ lane_scalar!(
     LaneF64,
     f64,
     kernels::exp_fma::<f64>,
+    kernels::exp_fma::<f64>,
+    |x: f64| x,
     kernels::sin::<f64>,
     kernels::cos::<f64>,
     "One plant in f64 computed exactly as one lane of the SIMD lane types computes it: IEEE \
@@ -234,6 +253,12 @@ lane_scalar!(
     LaneF32,
     f32,
     kernels::exp_f32::<f32>,
+    kernels::exp_f32_cut::<f32>,
+    |x: f32| if x.abs() < kernels::FLUSH_TINY_F32 as f32 {
+        0.0
+    } else {
+        x
+    },
     |x: f32| kernels::sin::<f64>(f64::from(x)) as f32,
     |x: f32| kernels::cos::<f64>(f64::from(x)) as f32,
     "One plant in f32 computed exactly as one lane of the f32 lane types computes it: IEEE \

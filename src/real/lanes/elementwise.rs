@@ -58,6 +58,10 @@ pub trait LaneMath: Sized {
     fn lane_exp(self) -> Self;
     /// e^x for x ≤ 0 or NaN ([`Real::exp_nonpositive`](crate::real::Real::exp_nonpositive)).
     fn lane_exp_nonpositive(self) -> Self;
+    /// [`Real::flush_tiny`](crate::real::Real::flush_tiny).
+    fn lane_flush_tiny(self) -> Self;
+    /// [`Real::exp_nonpositive_flushed`](crate::real::Real::exp_nonpositive_flushed).
+    fn lane_exp_nonpositive_flushed(self) -> Self;
     /// sin x.
     fn lane_sin(self) -> Self;
     /// cos x.
@@ -210,6 +214,14 @@ macro_rules! lane_type {
                 $crate::real::lanes::elementwise::LaneMath::lane_exp_nonpositive(self)
             }
             #[inline(always)]
+            fn flush_tiny(self) -> Self {
+                $crate::real::lanes::elementwise::LaneMath::lane_flush_tiny(self)
+            }
+            #[inline(always)]
+            fn exp_nonpositive_flushed(self) -> Self {
+                $crate::real::lanes::elementwise::LaneMath::lane_exp_nonpositive_flushed(self)
+            }
+            #[inline(always)]
             fn sin(self) -> Self {
                 $crate::real::lanes::elementwise::LaneMath::lane_sin(self)
             }
@@ -359,6 +371,14 @@ macro_rules! lane_math {
                 $crate::real::kernels::exp_fma_with(self, Self::exp_constants(), true)
             }
             #[inline(always)]
+            fn lane_flush_tiny(self) -> Self {
+                self
+            }
+            #[inline(always)]
+            fn lane_exp_nonpositive_flushed(self) -> Self {
+                self.lane_exp_nonpositive()
+            }
+            #[inline(always)]
             fn lane_sin(self) -> Self {
                 $crate::real::kernels::sin(self)
             }
@@ -429,6 +449,18 @@ macro_rules! lane_math {
             #[inline(always)]
             fn lane_exp_nonpositive(self) -> Self {
                 $crate::real::kernels::exp_f32(self)
+            }
+            #[inline(always)]
+            fn lane_flush_tiny(self) -> Self {
+                use $crate::real::Real;
+                let tiny = self
+                    .abs()
+                    .lt(Self::c($crate::real::kernels::FLUSH_TINY_F32));
+                Self::select(tiny, Self::zero(), self)
+            }
+            #[inline(always)]
+            fn lane_exp_nonpositive_flushed(self) -> Self {
+                $crate::real::kernels::exp_f32_cut(self)
             }
             #[inline(always)]
             fn lane_sin(self) -> Self {

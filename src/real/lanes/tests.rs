@@ -4,12 +4,13 @@
 //! f32 lanes against `LaneF32`).
 
 use super::*;
-use crate::real::{Real, Scalar};
+use crate::real::scalar::{LaneF32, LaneF64};
+use crate::real::{kernels, Real, Scalar};
 use rand::{Rng, SeedableRng};
 
 /// Random arguments: moderate, large, beyond the reduction's range, and special values.
 fn arguments(rng: &mut impl Rng) -> f64 {
-    const SPECIALS: [f64; 10] = [
+    const SPECIALS: [f64; 12] = [
         0.0,
         -0.0,
         f64::NAN,
@@ -20,9 +21,13 @@ fn arguments(rng: &mut impl Rng) -> f64 {
         -745.5,
         709.9,
         5e-324,
+        kernels::FLUSH_TINY_F32,
+        -kernels::FLUSH_TINY_F32,
     ];
-    match rng.gen_range(0..4) {
+    match rng.gen_range(0..5) {
         0 => rng.gen_range(-10.0..10.0),
+        // Around `flush_tiny`'s bound.
+        4 => rng.gen_range(-2.0..2.0) * kernels::FLUSH_TINY_F32,
         1 => rng.gen_range(-800.0..800.0),
         2 => rng.gen_range(-2e6..2e6),
         _ => SPECIALS[rng.gen_range(0..SPECIALS.len())],
@@ -43,7 +48,7 @@ fn check<L: Lanes>(seed: u64) {
         // −|x| (NaN stays NaN): the arguments `exp_nonpositive` is promised.
         let vn = -v.abs();
         type Pair<L> = (&'static str, fn(L) -> L, fn(T<L>) -> T<L>);
-        let fs: [(Pair<L>, bool); 4] = [
+        let fs: [(Pair<L>, bool); 6] = [
             (("exp", L::exp, <T<L> as Real>::exp), false),
             (("sin", L::sin, <T<L> as Real>::sin), false),
             (("cos", L::cos, <T<L> as Real>::cos), false),
@@ -52,6 +57,18 @@ fn check<L: Lanes>(seed: u64) {
                     "exp_nonpositive",
                     L::exp_nonpositive,
                     <T<L> as Real>::exp_nonpositive,
+                ),
+                true,
+            ),
+            (
+                ("flush_tiny", L::flush_tiny, <T<L> as Real>::flush_tiny),
+                false,
+            ),
+            (
+                (
+                    "exp_nonpositive_flushed",
+                    L::exp_nonpositive_flushed,
+                    <T<L> as Real>::exp_nonpositive_flushed,
                 ),
                 true,
             ),
@@ -84,6 +101,52 @@ fn check<L: Lanes>(seed: u64) {
             assert_eq!(L::mask_lane(m, j), want, "insane, lane {j}: {x}");
         }
     }
+}
+
+/// `flush_tiny` of the scalar twins: 0 strictly below 2⁻⁴⁰ in magnitude for `LaneF32`
+/// (NaN and ±∞ kept), the identity for `LaneF64`, `f64` and `f32`.
+#[test]
+fn flush_tiny_of_the_scalar_types() {
+    let b = kernels::FLUSH_TINY_F32 as f32;
+    let below = f32::from_bits(b.to_bits() - 1);
+    for (x, want) in [
+        (b, b),
+        (-b, -b),
+        (below, 0.0),
+        (-below, 0.0),
+        (1e-30, 0.0),
+        (f32::MIN_POSITIVE / 4.0, 0.0),
+        (-0.0, 0.0),
+        (1.5, 1.5),
+        (f32::INFINITY, f32::INFINITY),
+    ] {
+        let got = LaneF32(x).flush_tiny().0;
+        assert_eq!(
+            got.to_bits(),
+            want.to_bits(),
+            "LaneF32 flush_tiny({x:e}) = {got:e}"
+        );
+        assert_eq!(
+            x.flush_tiny().to_bits(),
+            x.to_bits(),
+            "f32 flush_tiny({x:e})"
+        );
+        let d = f64::from(x) / 4.0;
+        assert_eq!(
+            LaneF64(d).flush_tiny().0.to_bits(),
+            d.to_bits(),
+            "LaneF64({d:e})"
+        );
+        assert_eq!(
+            d.flush_tiny().to_bits(),
+            d.to_bits(),
+            "f64 flush_tiny({d:e})"
+        );
+    }
+    assert!(
+        LaneF32(f32::NAN).flush_tiny().0.is_nan(),
+        "LaneF32 flush_tiny(NaN)"
+    );
 }
 
 #[test]
