@@ -246,8 +246,10 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
     /// (1, 2), (1, 2), (1, 1), which is [`accumulate`] and then `acc + k4` exactly, and the
     /// last stage writes [`finish`] of it, [`combine`]'s result, where the others write the
     /// next stage input: both are x + c·v, with (c, v) = (h/6, the sum) at the last stage
-    /// and (the stage's step, k) before it, chosen by a select that is the same in every
-    /// lane.
+    /// and (the stage's step, k) before it, chosen by the stage index, the same in every
+    /// lane: a plain `if` rather than `Real::select` with a uniform mask, which LLVM turned
+    /// into three blends per component for the f32 and 4 × f64 lanes (docs/performance.md,
+    /// "Eighth pass": +4 to +7 %).
     #[inline(always)]
     pub fn rest<F: FoldedRhs<T, N>>(&mut self, f: &F, t: T, h: T) {
         let half = T::c(0.5) * h;
@@ -261,7 +263,7 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
             // The next stage's input x + c·k, or at the last stage x + h/6 · sum.
             let c = [half, h, sixth][s];
             let b = [T::c(2.0), T::c(2.0), one][s];
-            let last = T::c([0.0, 0.0, 1.0][s]).gt(T::zero());
+            let last = s == 2;
             let (read, write) = if s % 2 == 0 { (ia, ib) } else { (ib, ia) };
             let (next, [r0, r1]) = write_and_read(&mut self.bufs, write);
             let (input, xr) = if read < cur { (r0, r1) } else { (r1, r0) };
@@ -274,13 +276,13 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
                 |j, v| {
                     let a = stage_sum(acc[j], one, b, v);
                     acc[j] = a;
-                    next[j] = stage_input(xr[j], c, T::select(last, a, v));
+                    next[j] = stage_input(xr[j], c, if last { a } else { v });
                 },
             );
             for j in outside::<N>(&folded) {
                 let a = stage_sum(acc[j], one, b, self.k[j]);
                 acc[j] = a;
-                next[j] = stage_input(xr[j], c, T::select(last, a, self.k[j]));
+                next[j] = stage_input(xr[j], c, if last { a } else { self.k[j] });
             }
         }
         self.cur = ib;
