@@ -141,13 +141,8 @@ fn randomised_campaign_plants_agree() {
 #[test]
 fn diverging_plants_agree() {
     // Plants of which a part diverge (`common::DIVERGING`), lanes refilled at different times.
-    let plants = campaign_plants("scenarios/paper-mc.toml", 40, &common::DIVERGING);
-    let out = assert_agree("diverging", &plants);
-    let n_div = out.iter().filter(|o| o.metrics.diverged).count();
-    assert!(
-        n_div > 4 && n_div < 36,
-        "expected a mix of diverging and stable plants, got {n_div} of 40 diverged"
-    );
+    let out = assert_agree("diverging", &common::diverging_plants());
+    common::assert_mixed_divergence(&out);
 }
 
 /// Two `plants.csv` files with the same rows and columns, whose numeric fields agree within

@@ -100,13 +100,8 @@ fn f32_lanes_randomised_campaign_plants() {
 #[test]
 fn f32_lanes_diverging_plants_are_reproduced() {
     // As in tests/lanes.rs: plants of which a part diverge (`common::DIVERGING`).
-    let plants = campaign_plants("scenarios/paper-mc.toml", 40, &common::DIVERGING);
-    let out = assert_bit_identical("diverging", &plants);
-    let n_div = out.iter().filter(|o| o.metrics.diverged).count();
-    assert!(
-        n_div > 4 && n_div < 36,
-        "expected a mix of diverging and stable plants, got {n_div} of 40 diverged"
-    );
+    let out = assert_bit_identical("diverging", &common::diverging_plants());
+    common::assert_mixed_divergence(&out);
 }
 
 /// [`common::run_small_campaign`] in f32 with `extra` flags.

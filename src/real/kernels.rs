@@ -391,9 +391,11 @@ const EXP_F32_P: [f64; 6] = [
     1.666_666_545_9e-1,
     5.000_000_120_1e-1,
 ];
+/// log₂ of [`FLUSH_TINY_F32`], the one place where the f32 lanes' flush bound is chosen.
+const FLUSH_TINY_LOG2: i32 = -40;
 /// [`Real::flush_tiny`]'s bound, 2⁻⁴⁰: a product of three values at or above it is normal
 /// in f32 (2⁻¹²⁰ > 2⁻¹²⁶), and a value below it is under 2⁻¹⁶ ulp of any value of order 1.
-pub const FLUSH_TINY_F32: f64 = 9.094_947_017_729_282e-13;
+pub const FLUSH_TINY_F32: f64 = 1.0 / (1u64 << -FLUSH_TINY_LOG2) as f64;
 
 /// The smallest k for which [`exp_f32`] gives y·2^k: below it, 0 (y·2^k could be
 /// subnormal there, and subnormal numbers are slow on some processors).
@@ -444,8 +446,9 @@ pub fn exp_f32_cut<T: KernelF32>(x: T) -> T {
     T::select(cut, T::zero(), e)
 }
 
-/// −40 ln 2, below which [`exp_f32_cut`] is 0 (e^x < 2⁻⁴⁰ there; as f32, −27.725887).
-pub const EXP_F32_CUT: f64 = -40.0 * std::f64::consts::LN_2;
+/// −40 ln 2 (ln of [`FLUSH_TINY_F32`]), below which [`exp_f32_cut`] is 0 (e^x < 2⁻⁴⁰ there;
+/// as f32, −27.725887).
+pub const EXP_F32_CUT: f64 = FLUSH_TINY_LOG2 as f64 * std::f64::consts::LN_2;
 
 /// 2^k by its exponent bits, for integer-valued k in [−126, 127] (f32).
 #[inline(always)]
@@ -655,6 +658,7 @@ mod tests {
     /// never below 2⁻⁴⁰ by more than an ulp where it is not 0.
     #[test]
     fn exp_f32_cut_is_exp_f32_above_the_cut_and_0_below() {
+        assert_eq!(FLUSH_TINY_F32, 2f64.powi(-40), "FLUSH_TINY_F32");
         let cut = EXP_F32_CUT as f32;
         let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
         for i in 0..400_000 {

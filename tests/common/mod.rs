@@ -73,6 +73,22 @@ pub const DIVERGING: [&str; 4] = [
     "uncertainty.\"simulation.t_end\"={ dist = \"uniform\", low = 0.01, high = 0.08 }",
 ];
 
+/// The 40 plants of `scenarios/paper-mc.toml` under [`DIVERGING`].
+pub fn diverging_plants() -> Vec<edfj_mc::model::params::RunParams> {
+    campaign_plants("scenarios/paper-mc.toml", 40, &DIVERGING)
+}
+
+/// The runs of [`diverging_plants`] are a mix: more than 4 and fewer than 36 of the 40
+/// diverged.
+pub fn assert_mixed_divergence(out: &[edfj_mc::sim::run::RunOutput]) {
+    let n_div = out.iter().filter(|o| o.metrics.diverged).count();
+    assert!(
+        n_div > 4 && n_div < 36,
+        "expected a mix of diverging and stable plants, got {n_div} of {} diverged",
+        out.len()
+    );
+}
+
 /// Bit patterns of everything a run reports (any NaN equal to any NaN: the sign and payload
 /// of a NaN depend on which operand an instruction passes through).
 pub fn run_bits(o: &edfj_mc::sim::run::RunOutput) -> Vec<u64> {
