@@ -16,14 +16,6 @@ use edfj_mc::scenario::{load_str, PAPER_TOML};
 use std::cell::RefCell;
 use std::collections::HashMap;
 use std::panic::Location;
-use std::sync::atomic::{AtomicBool, Ordering};
-
-/// Whether the wrapper computes as `LaneF32` (the f32 lanes) rather than as `f32`.
-static LANES: AtomicBool = AtomicBool::new(false);
-
-fn lanes() -> bool {
-    LANES.load(Ordering::Relaxed)
-}
 
 /// Counts of one site: (subnormal results, operations with a subnormal operand, operations).
 type Counts = (u64, u64, u64);
@@ -48,24 +40,26 @@ fn record(at: &'static Location<'static>, op: &'static str, args: &[f32], r: f32
     });
 }
 
-/// An f32 that records where its operations produce or consume subnormal numbers.
+/// An f32 that records where its operations produce or consume subnormal numbers, computing
+/// as `LaneF32` (the f32 lanes: fused `madd`, the regrouped adaptation laws, their exp, sin
+/// and cos) when `L`, else as `f32`.
 #[derive(Clone, Copy, Debug, PartialEq, PartialOrd, Default)]
-struct P(f32);
+struct P<const L: bool>(f32);
 
 macro_rules! binop {
     ($tr:ident, $f:ident, $tra:ident, $fa:ident, $op:tt, $name:literal) => {
-        impl std::ops::$tr for P {
-            type Output = P;
+        impl<const L: bool> std::ops::$tr for P<L> {
+            type Output = P<L>;
             #[track_caller]
-            fn $f(self, b: P) -> P {
+            fn $f(self, b: P<L>) -> P<L> {
                 let r = self.0 $op b.0;
                 record(Location::caller(), $name, &[self.0, b.0], r);
                 P(r)
             }
         }
-        impl std::ops::$tra for P {
+        impl<const L: bool> std::ops::$tra for P<L> {
             #[track_caller]
-            fn $fa(&mut self, b: P) {
+            fn $fa(&mut self, b: P<L>) {
                 let r = self.0 $op b.0;
                 record(Location::caller(), $name, &[self.0, b.0], r);
                 self.0 = r;
@@ -78,82 +72,93 @@ binop!(Sub, sub, SubAssign, sub_assign, -, "-");
 binop!(Mul, mul, MulAssign, mul_assign, *, "*");
 binop!(Div, div, DivAssign, div_assign, /, "/");
 
-impl std::ops::Neg for P {
-    type Output = P;
-    fn neg(self) -> P {
+impl<const L: bool> std::ops::Neg for P<L> {
+    type Output = P<L>;
+    fn neg(self) -> P<L> {
         P(-self.0)
     }
 }
 
 /// A unary function of f32, recorded.
 #[track_caller]
-fn unary(x: P, op: &'static str, f: fn(f32) -> f32) -> P {
+fn unary<const L: bool>(x: P<L>, op: &'static str, f: fn(f32) -> f32) -> P<L> {
     let r = f(x.0);
     record(Location::caller(), op, &[x.0], r);
     P(r)
 }
 
-impl Real for P {
+impl<const L: bool> Real for P<L> {
     type Mask = bool;
-    fn c(x: f64) -> P {
+    const CONTRACTS: bool = L;
+    fn c(x: f64) -> P<L> {
         P(x as f32)
     }
-    fn invalid() -> P {
+    fn invalid() -> P<L> {
         P(f32::NAN)
     }
     #[track_caller]
-    fn exp(self) -> P {
-        if lanes() {
+    fn madd(self, a: P<L>, b: P<L>) -> P<L> {
+        if L {
+            let r = f32::mul_add(self.0, a.0, b.0);
+            record(Location::caller(), "fma", &[self.0, a.0, b.0], r);
+            P(r)
+        } else {
+            self * a + b
+        }
+    }
+    #[track_caller]
+    fn exp(self) -> P<L> {
+        if L {
             unary(self, "exp", kernels::exp_f32::<f32>)
         } else {
             unary(self, "exp", f32::exp)
         }
     }
     #[track_caller]
-    fn exp_nonpositive_flushed(self) -> P {
-        if lanes() {
+    fn exp_nonpositive_flushed(self) -> P<L> {
+        if L {
             unary(self, "exp", kernels::exp_f32_cut::<f32>)
         } else {
             unary(self, "exp", f32::exp)
         }
     }
-    fn flush_tiny(self) -> P {
-        if lanes() {
+    fn flush_tiny(self) -> P<L> {
+        if L {
             P(edfj_mc::real::Real::flush_tiny(LaneF32(self.0)).0)
         } else {
             self
         }
     }
     #[track_caller]
-    fn sin(self) -> P {
-        if lanes() {
+    fn sin(self) -> P<L> {
+        if L {
             unary(self, "sin", |x| kernels::sin::<f64>(f64::from(x)) as f32)
         } else {
             unary(self, "sin", f32::sin)
         }
     }
     #[track_caller]
-    fn cos(self) -> P {
-        if lanes() {
+    fn cos(self) -> P<L> {
+        if L {
             unary(self, "cos", |x| kernels::cos::<f64>(f64::from(x)) as f32)
         } else {
             unary(self, "cos", f32::cos)
         }
     }
     #[track_caller]
-    fn sqrt(self) -> P {
+    fn sqrt(self) -> P<L> {
         unary(self, "sqrt", f32::sqrt)
     }
-    fn abs(self) -> P {
+    fn abs(self) -> P<L> {
         P(self.0.abs())
     }
-    fn gt(self, o: P) -> bool {
+    fn gt(self, o: P<L>) -> bool {
         self.0 > o.0
     }
-    fn lt(self, o: P) -> bool {
+    fn lt(self, o: P<L>) -> bool {
         self.0 < o.0
     }
-    fn select(m: bool, a: P, b: P) -> P {
+    fn select(m: bool, a: P<L>, b: P<L>) -> P<L> {
         if m {
             a
         } else {
@@ -165,12 +170,12 @@ impl Real for P {
     }
 }
 
-impl Scalar for P {
+impl<const L: bool> Scalar for P<L> {
     const NAME: &'static str = "f32";
     fn f64(self) -> f64 {
         self.0 as f64
     }
-    fn from_index(n: usize) -> P {
+    fn from_index(n: usize) -> P<L> {
         P(n as f32)
     }
     fn is_finite(self) -> bool {
@@ -180,8 +185,8 @@ impl Scalar for P {
 
 fn main() {
     let mut args: Vec<String> = std::env::args().skip(1).collect();
-    if args.first().map(String::as_str) == Some("lanes") {
-        LANES.store(true, Ordering::Relaxed);
+    let lanes = args.first().map(String::as_str) == Some("lanes");
+    if lanes {
         args.remove(0);
     }
     let args: Vec<usize> = args
@@ -199,12 +204,18 @@ fn main() {
         let mut p = base.clone();
         p.simulation.t_end = steps as f64 * p.simulation.dt;
         p.simulation.t_settle = 0.0;
-        let out = edfj_mc::sim::run::simulate::<P>(&p, None);
-        // The same run in plain f32 (or LaneF32): the wrapper must not change a value.
-        let plain = if lanes() {
-            edfj_mc::sim::run::simulate::<LaneF32>(&p, None)
+        // The wrapped run, and the same run in plain f32 (or LaneF32): the wrapper must not
+        // change a value.
+        let (out, plain) = if lanes {
+            (
+                edfj_mc::sim::run::simulate::<P<true>>(&p, None),
+                edfj_mc::sim::run::simulate::<LaneF32>(&p, None),
+            )
         } else {
-            edfj_mc::sim::run::simulate::<f32>(&p, None)
+            (
+                edfj_mc::sim::run::simulate::<P<false>>(&p, None),
+                edfj_mc::sim::run::simulate::<f32>(&p, None),
+            )
         };
         assert_eq!(
             format!("{:?}", out.metrics),

@@ -126,10 +126,35 @@ pub trait Real:
     fn exp_nonpositive_flushed(self) -> Self {
         self.exp_nonpositive()
     }
+    /// self·a + b, as the type's arithmetic contracts it: as written, a rounded product and
+    /// then a rounded sum, in the reference types (`f64`, `f32`) and the GPU code generator
+    /// (so that their results do not depend on where the equations use it); with one
+    /// rounding (a fused multiply-add) in the lane arithmetic (the SIMD lane types and
+    /// [`scalar::LaneF64`], [`scalar::LaneF32`]), where it saves an instruction and a
+    /// rounding. The equations use it at their densest sites (the RK4 sums, the networks'
+    /// slots and adaptation laws), so the lane path differs from the reference by
+    /// roundings, not by its model (`tests/lanes.rs`: within 1e-9 relative).
+    #[inline(always)]
+    fn madd(self, a: Self, b: Self) -> Self {
+        self * a + b
+    }
+    /// True for the lane arithmetic, where [`Real::madd`] is fused: there the equations
+    /// may also regroup a computation into fewer operations with the same value in exact
+    /// arithmetic (the networks' adaptation laws, [`crate::control::srwnn`]). False for the
+    /// reference types and the GPU code generator, which compute every equation as
+    /// closed-loop.md writes it.
+    const CONTRACTS: bool = false;
     /// sin x.
     fn sin(self) -> Self;
     /// cos x.
     fn cos(self) -> Self;
+    /// (sin x, cos x): the values of [`Real::sin`] and [`Real::cos`], bit for bit. Types
+    /// whose sin and cos share their argument reduction and polynomials (the project's
+    /// [`kernels`]) compute them once for both.
+    #[inline(always)]
+    fn sin_cos(self) -> (Self, Self) {
+        (self.sin(), self.cos())
+    }
     /// √x.
     fn sqrt(self) -> Self;
     /// |x|.

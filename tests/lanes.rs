@@ -1,6 +1,8 @@
 //! The lane path against the scalar reference path, plant by plant, for every lane width and
 //! instruction set this processor has: every metric and the final state within [`REL`]
-//! relative (the lane types' exp uses fused multiply-adds, the `f64` reference does not),
+//! relative (the lane arithmetic fuses multiply-adds, `Real::madd`, and regroups the
+//! adaptation laws; the `f64` reference does neither; a diverging plant's within
+//! [`REL_DIVERGED`]),
 //! `diverged`, `t_diverged` and the step count
 //! identical; and bit-identical to one plant alone in the lanes' arithmetic
 //! (`simulate_lane_arithmetic`, what `replay` of a lane-path campaign runs), so that a
@@ -27,8 +29,15 @@ fn configs() -> Vec<LaneConfig> {
 }
 
 /// Largest relative difference allowed between the lane and the scalar path, on every
-/// metric and every entry of the final state (the issue's acceptance bound).
+/// metric and every entry of the final state of a plant that does not diverge (the issue's
+/// acceptance bound; its scenarios, the paper's, the adaptive one and the randomised
+/// campaign plants, have no diverging plant).
 const REL: f64 = 1e-9;
+/// The same for a plant that diverges: its metrics and final state come from a trajectory
+/// that grows without bound up to the step where the divergence test fails, which amplifies
+/// the different roundings of the two paths (the lanes fuse multiply-adds). `diverged`,
+/// `t_diverged` and the step count stay equal.
+const REL_DIVERGED: f64 = 1e-6;
 /// Absolute floor of the comparison, for values that are zero up to rounding (adapted
 /// weights that stay near 0).
 const ABS: f64 = 1e-15;
@@ -63,9 +72,9 @@ fn values(o: &RunOutput) -> Vec<(String, f64)> {
     v
 }
 
-/// Whether `a` and `b` agree within [`REL`] (both NaN counts as agreement).
-fn close(a: f64, b: f64) -> bool {
-    a == b || (a.is_nan() && b.is_nan()) || (a - b).abs() <= REL * a.abs().max(b.abs()) + ABS
+/// Whether `a` and `b` agree within `rel` relative (both NaN counts as agreement).
+fn close(a: f64, b: f64, rel: f64) -> bool {
+    a == b || (a.is_nan() && b.is_nan()) || (a - b).abs() <= rel * a.abs().max(b.abs()) + ABS
 }
 
 /// The lane path agrees with the scalar path within [`REL`], with identical divergence and
@@ -78,6 +87,7 @@ fn assert_agree(what: &str, plants: &[RunParams]) -> Vec<RunOutput> {
         .map(|p| simulate_lane_arithmetic(p, Precision::F64, None))
         .collect();
     let mut worst = 0.0f64;
+    let mut worst_diverged = 0.0f64;
     for cfg in configs() {
         let lanes = simulate_lanes(plants, cfg);
         for (k, (a, b)) in scalar.iter().zip(&lanes).enumerate() {
@@ -92,14 +102,25 @@ fn assert_agree(what: &str, plants: &[RunParams]) -> Vec<RunOutput> {
                 "{what}, plant {k}"
             );
             for (i, ((name, x), (_, y))) in values(a).into_iter().zip(values(b)).enumerate() {
+                // A diverged plant's numbers come from a trajectory that grows without
+                // bound, which amplifies the two paths' different roundings: their own bound.
+                let rel = if ma.diverged { REL_DIVERGED } else { REL };
+                let d = if x == y {
+                    0.0
+                } else {
+                    (x - y).abs() / x.abs().max(y.abs())
+                };
+                if ma.diverged {
+                    worst_diverged = worst_diverged.max(d);
+                }
                 assert!(
-                    close(x, y),
-                    "{what}, plant {k}, {cfg:?}: {name} scalar {x:e}, lanes {y:e} (relative tolerance {REL:e})"
+                    close(x, y, rel),
+                    "{what}, plant {k}, {cfg:?}: {name} scalar {x:e}, lanes {y:e} (relative tolerance {rel:e})"
                 );
                 // The largest relative difference on a metric of a converged plant (what
                 // the acceptance bound is about).
-                if i < N_METRICS && !ma.diverged && x != y {
-                    worst = worst.max((x - y).abs() / x.abs().max(y.abs()));
+                if i < N_METRICS && !ma.diverged {
+                    worst = worst.max(d);
                 }
             }
         }
@@ -112,7 +133,10 @@ fn assert_agree(what: &str, plants: &[RunParams]) -> Vec<RunOutput> {
             );
         }
     }
-    eprintln!("{what}: largest relative difference of a metric, lanes vs scalar: {worst:e}");
+    eprintln!(
+        "{what}: largest relative difference, lanes vs scalar: {worst:e} on a metric of a \
+         plant that did not diverge, {worst_diverged:e} on a number of a diverged one"
+    );
     scalar
 }
 
@@ -160,7 +184,7 @@ fn assert_csv_agree(lanes: &[u8], scalar: &[u8]) {
     for (row, (ra, rb)) in la.iter().zip(&lb).enumerate().skip(1) {
         for ((name, x), y) in header.iter().zip(ra.split(',')).zip(rb.split(',')) {
             let agree = match (x.parse::<f64>(), y.parse::<f64>()) {
-                (Ok(u), Ok(v)) if *name != "t_diverged" => close(u, v),
+                (Ok(u), Ok(v)) if *name != "t_diverged" => close(u, v, REL),
                 _ => x == y,
             };
             assert!(

@@ -40,19 +40,42 @@ pub fn slot_forward<T: Real>(x: T, mu: T, a: T, m: T, d: T, theta: T) -> SlotFwd
         0,
         #[inline(always)]
         || {
-            let u = x + theta * mu;
             let inv_d = T::one() / d;
-            let z = (u - m) * inv_d;
-            let e = (-T::c(0.5) * z * z).exp_nonpositive_flushed();
+            let z = slot_z(x, mu, m, theta, inv_d);
+            let e = gaussian(z);
             SlotFwd {
                 z,
                 inv_d,
-                phi: -z * e,
-                dphi: (z * z - T::one()) * e,
+                phi: wavelet(z, e),
+                dphi: wavelet_slope(z, e),
                 ax: a * x,
             }
         },
     )
+}
+
+/// z = (u − m)·(1/d) with u = x + θμ (a [`Real::madd`]: fused in the lanes), given 1/d.
+#[inline(always)]
+fn slot_z<T: Real>(x: T, mu: T, m: T, theta: T, inv_d: T) -> T {
+    (theta.madd(mu, x) - m) * inv_d
+}
+
+/// e^{−z²/2}.
+#[inline(always)]
+fn gaussian<T: Real>(z: T) -> T {
+    (-T::c(0.5) * z * z).exp_nonpositive_flushed()
+}
+
+/// φ(z) = −z e^{−z²/2}, given e = e^{−z²/2}.
+#[inline(always)]
+fn wavelet<T: Real>(z: T, e: T) -> T {
+    -z * e
+}
+
+/// φ'(z) = (z² − 1) e^{−z²/2} (z² − 1 a [`Real::madd`]), given e = e^{−z²/2}.
+#[inline(always)]
+fn wavelet_slope<T: Real>(z: T, e: T) -> T {
+    z.madd(z, -T::one()) * e
 }
 
 /// Θ of one slot given P_k = Π_{l≠k} φ(z_l): [∂y/∂a_k, ∂y/∂m_k, ∂y/∂d_k, ∂y/∂θ_k].
@@ -107,11 +130,16 @@ pub fn slot_memory<T: Real>(x: T, mu: T, m: T, d: T, theta: T) -> T {
         0,
         #[inline(always)]
         || {
-            let u = x + theta * mu;
-            let z = (u - m) / d;
-            -z * (-T::c(0.5) * z * z).exp_nonpositive_flushed()
+            let z = memory_z(x, mu, m, d, theta);
+            wavelet(z, gaussian(z))
         },
     )
+}
+
+/// z = (u − m)/d with u = x + θμ, as a quotient ([`slot_memory`]).
+#[inline(always)]
+fn memory_z<T: Real>(x: T, mu: T, m: T, d: T, theta: T) -> T {
+    (theta.madd(mu, x) - m) / d
 }
 
 /// Output of one network.
@@ -126,11 +154,47 @@ pub fn output<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N]) -> T {
             let mut lin = T::zero();
             for k in 0..N {
                 phi_prod *= slot_memory(x[k], mu[k], w[w_m(N, k)], w[w_d(N, k)], w[w_theta(N, k)]);
-                lin += w[w_a(N, k)] * x[k];
+                lin = w[w_a(N, k)].madd(x[k], lin);
             }
             w[w_out(N)] * phi_prod + lin
         },
     )
+}
+
+/// Every slot's [`slot_forward`], written into `slot`, with the φ_k and a_k x_k that
+/// [`combine`] takes.
+#[inline(always)]
+fn forwards<'a, T: Real, const N: usize>(
+    w: &[T],
+    mu: &[T],
+    x: &[T; N],
+    slot: &'a mut std::mem::MaybeUninit<[SlotFwd<T>; N]>,
+) -> (&'a [SlotFwd<T>; N], [T; N], [T; N]) {
+    // `array_in` rather than `std::array::from_fn`, which may stay an out-of-line call
+    // compiled for the baseline instruction set inside a SIMD-compiled lane loop.
+    let f: &[SlotFwd<T>; N] = crate::real::array_in(
+        slot,
+        #[inline(always)]
+        |k| {
+            slot_forward(
+                x[k],
+                mu[k],
+                w[w_a(N, k)],
+                w[w_m(N, k)],
+                w[w_d(N, k)],
+                w[w_theta(N, k)],
+            )
+        },
+    );
+    let phi: [T; N] = crate::real::array(
+        #[inline(always)]
+        |k| f[k].phi,
+    );
+    let ax: [T; N] = crate::real::array(
+        #[inline(always)]
+        |k| f[k].ax,
+    );
+    (f, phi, ax)
 }
 
 /// Output of one network and Θ = ∂y/∂W, written into `theta` (length 4N+1).
@@ -154,31 +218,8 @@ pub fn output_theta_with<T: Real, const N: usize>(
     x: &[T; N],
     mut put: impl FnMut(usize, T),
 ) -> T {
-    // `array_in` rather than `std::array::from_fn`, which may stay an out-of-line call
-    // compiled for the baseline instruction set inside a SIMD-compiled lane loop.
     let mut f_slot = std::mem::MaybeUninit::uninit();
-    let f: &[SlotFwd<T>; N] = crate::real::array_in(
-        &mut f_slot,
-        #[inline(always)]
-        |k| {
-            slot_forward(
-                x[k],
-                mu[k],
-                w[w_a(N, k)],
-                w[w_m(N, k)],
-                w[w_d(N, k)],
-                w[w_theta(N, k)],
-            )
-        },
-    );
-    let phi: [T; N] = crate::real::array(
-        #[inline(always)]
-        |k| f[k].phi,
-    );
-    let ax: [T; N] = crate::real::array(
-        #[inline(always)]
-        |k| f[k].ax,
-    );
+    let (f, phi, ax) = forwards::<T, N>(w, mu, x, &mut f_slot);
     let wout = w[w_out(N)];
     let (y, big_phi, prefix) = combine(&phi, &ax, wout);
     // P_k = prefix[k] · suffix[k+1], without division. P_k and w enter the products g of
@@ -215,6 +256,18 @@ pub fn output_adapt<T: Real, const N: usize>(
         N,
         #[inline(always)]
         || {
+            if T::CONTRACTS {
+                return output_adapt_contracted::<T, N>(
+                    w,
+                    mu,
+                    x,
+                    s,
+                    lambda,
+                    sigma,
+                    #[inline(always)]
+                    |j, v| dw[j] = v,
+                );
+            }
             let y = output_theta::<T, N>(w, mu, x, dw);
             // A loop of its own, which the compiler vectorises for one plant.
             for (d, &wj) in dw.iter_mut().zip(w.iter()) {
@@ -245,6 +298,9 @@ pub fn output_adapt_with<T: Real, const N: usize>(
         N,
         #[inline(always)]
         || {
+            if T::CONTRACTS {
+                return output_adapt_contracted::<T, N>(w, mu, x, s, lambda, sigma, put);
+            }
             output_theta_with::<T, N>(
                 w,
                 mu,
@@ -254,6 +310,53 @@ pub fn output_adapt_with<T: Real, const N: usize>(
             )
         },
     )
+}
+
+/// [`output_adapt_with`] regrouped for the lane arithmetic ([`Real::CONTRACTS`]): the
+/// same Ẇ = λ (Θ s − σ W) in exact arithmetic, as Θ·(λs) − (λσ)·W with the slot's
+/// common factor of Θ taken into it, G = (λ s w) P_k φ'(z_k)/d_k = λ s g:
+///
+/// ```text
+/// ȧ_k = x_k (λs) − (λσ) a_k     ṁ_k = −G − (λσ) m_k     ḋ_k = −G z_k − (λσ) d_k
+/// θ̇_k = G μ_k − (λσ) θ_k        ẇ   = Φ (λs) − (λσ) w
+/// ```
+///
+/// each a fused multiply-add ([`Real::madd`]) after at most one product: 11 operations a
+/// slot where Θ and then the law take 18. Its roundings differ from the reference's, as
+/// the lane path's do anyway; `tests/lanes.rs` holds it within 1e-9 relative of the `f64`
+/// path. G enters its products flushed (`Real::flush_tiny`), as g does in
+/// [`slot_theta`].
+#[inline(always)]
+fn output_adapt_contracted<T: Real, const N: usize>(
+    w: &[T],
+    mu: &[T],
+    x: &[T; N],
+    s: T,
+    lambda: T,
+    sigma: T,
+    mut put: impl FnMut(usize, T),
+) -> T {
+    let mut f_slot = std::mem::MaybeUninit::uninit();
+    let (f, phi, ax) = forwards::<T, N>(w, mu, x, &mut f_slot);
+    let wout = w[w_out(N)];
+    let (y, big_phi, prefix) = combine(&phi, &ax, wout);
+    let ls = lambda * s;
+    let neg_lsig = -(lambda * sigma);
+    let wls = (wout.flush_tiny() * ls).flush_tiny();
+    let mut suffix = T::one();
+    for k in (0..N).rev() {
+        let p = (prefix[k] * suffix).flush_tiny();
+        let g = ((wls * p) * (f[k].dphi * f[k].inv_d)).flush_tiny();
+        let (ja, jm, jd, jt) = (w_a(N, k), w_m(N, k), w_d(N, k), w_theta(N, k));
+        put(ja, neg_lsig.madd(w[ja], x[k] * ls));
+        put(jm, neg_lsig.madd(w[jm], -g));
+        put(jd, neg_lsig.madd(w[jd], -(g * f[k].z)));
+        put(jt, neg_lsig.madd(w[jt], g * mu[k]));
+        suffix *= phi[k];
+    }
+    let jw = w_out(N);
+    put(jw, neg_lsig.madd(w[jw], big_phi * ls));
+    y
 }
 
 /// The memory update after a step: μ_k ← φ(z_k) at the new state, with the old μ inside u_k.

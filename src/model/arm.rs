@@ -51,15 +51,21 @@ impl<T: Real> ArmTrig<T> {
                 let q23 = q[1] + q[2];
                 let q12 = q[0] + q[1];
                 let q123 = q12 + q[2];
+                let (s2, c2) = q[1].sin_cos();
+                let (s3, c3) = q[2].sin_cos();
+                let (s23, c23) = q23.sin_cos();
+                let (s1, c1) = q[0].sin_cos();
+                let (s12, c12) = q12.sin_cos();
+                let (s123, c123) = q123.sin_cos();
                 Self {
-                    c2: q[1].cos(),
-                    c3: q[2].cos(),
-                    c23: q23.cos(),
-                    s2: q[1].sin(),
-                    s3: q[2].sin(),
-                    s23: q23.sin(),
-                    ca: [q[0].cos(), q12.cos(), q123.cos()],
-                    sa: [q[0].sin(), q12.sin(), q123.sin()],
+                    c2,
+                    c3,
+                    c23,
+                    s2,
+                    s3,
+                    s23,
+                    ca: [c1, c12, c123],
+                    sa: [s1, s12, s123],
                 }
             },
         )

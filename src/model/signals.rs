@@ -68,7 +68,7 @@ impl<T: Real> Reference<T> {
                 };
                 for i in 0..3 {
                     let arg = self.omega[i] * t + self.phase[i];
-                    let (sn, cs) = (arg.sin(), arg.cos());
+                    let (sn, cs) = arg.sin_cos();
                     let a = self.amplitude[i];
                     let w = self.omega[i];
                     s.q[i] = a * cs;

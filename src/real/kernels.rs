@@ -341,6 +341,29 @@ fn sin_cos<T: KernelReal>(x: T, cos_shift: f64) -> T {
     T::select(T::int_bit(q, 1), -v, v)
 }
 
+/// (sin x, cos x) from one argument reduction and one evaluation of each polynomial:
+/// [`sin`] and [`cos`] bit for bit.
+#[inline(always)]
+pub fn sin_cos_pair<T: KernelReal>(x: T) -> (T, T) {
+    let (n, y0, y1) = reduce_pio2(x);
+    let s = kernel_sin(y0, y1);
+    let c = kernel_cos(y0, y1);
+    let by_quadrant = |q: T| {
+        let v = T::select(T::int_bit(q, 0), c, s);
+        T::select(T::int_bit(q, 1), -v, v)
+    };
+    let (vs, vc) = (by_quadrant(n), by_quadrant(n + T::one()));
+    let big = x.abs().gt(T::c(TRIG_MAX));
+    if T::any(big) {
+        (
+            T::select(big, x.map_where(big, f64::sin), vs),
+            T::select(big, x.map_where(big, f64::cos), vc),
+        )
+    } else {
+        (vs, vc)
+    }
+}
+
 /// sin x.
 #[inline(always)]
 pub fn sin<T: KernelReal>(x: T) -> T {
@@ -684,6 +707,41 @@ mod tests {
         }
         assert_eq!(exp_f32_cut::<f32>(-0.0), 1.0, "exp_f32_cut(-0)");
         assert!(exp_f32_cut::<f32>(f32::NAN).is_nan(), "exp_f32_cut(NaN)");
+    }
+
+    #[test]
+    fn sin_cos_pair_is_sin_and_cos_bit_for_bit() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(12);
+        let canonical = |y: f64| if y.is_nan() { f64::NAN } else { y }.to_bits();
+        let specials = [0.0, -0.0, f64::NAN, f64::INFINITY, -3e6, TRIG_MAX, 1e300];
+        let randoms = (0..200_000).map(|i| {
+            let r: f64 = rng.gen_range(-1.0..1.0);
+            r * [4.0, 100.0, TRIG_MAX, 4.0 * TRIG_MAX][i % 4]
+        });
+        for x in specials.into_iter().chain(randoms) {
+            let (s, c) = sin_cos_pair::<f64>(x);
+            assert_eq!(
+                canonical(s),
+                canonical(sin::<f64>(x)),
+                "sin({x:e}): pair {s:e}"
+            );
+            assert_eq!(
+                canonical(c),
+                canonical(cos::<f64>(x)),
+                "cos({x:e}): pair {c:e}"
+            );
+            let (s, c) = <f64 as Real>::sin_cos(x);
+            assert_eq!(
+                canonical(s),
+                canonical(sin::<f64>(x)),
+                "f64 sin_cos({x:e}).0"
+            );
+            assert_eq!(
+                canonical(c),
+                canonical(cos::<f64>(x)),
+                "f64 sin_cos({x:e}).1"
+            );
+        }
     }
 
     #[test]

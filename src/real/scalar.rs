@@ -6,7 +6,7 @@
 use super::{kernels, Real, Scalar};
 
 macro_rules! scalar_real {
-    ($t:ty, $name:literal, $exp:path, $sin:path, $cos:path) => {
+    ($t:ty, $name:literal, $exp:path, $sin:path, $cos:path, $sin_cos:expr) => {
         impl Real for $t {
             type Mask = bool;
             #[inline(always)]
@@ -28,6 +28,10 @@ macro_rules! scalar_real {
             #[inline(always)]
             fn cos(self) -> Self {
                 $cos(self)
+            }
+            #[inline(always)]
+            fn sin_cos(self) -> (Self, Self) {
+                $sin_cos(self)
             }
             #[inline(always)]
             fn sqrt(self) -> Self {
@@ -84,9 +88,13 @@ scalar_real!(
     "f64",
     kernels::exp::<f64>,
     kernels::sin::<f64>,
-    kernels::cos::<f64>
+    kernels::cos::<f64>,
+    kernels::sin_cos_pair::<f64>
 );
-scalar_real!(f32, "f32", f32::exp, f32::sin, f32::cos);
+scalar_real!(f32, "f32", f32::exp, f32::sin, f32::cos, |x: f32| (
+    f32::sin(x),
+    f32::cos(x)
+));
 
 impl kernels::KernelReal for f64 {
     #[inline(always)]
@@ -120,6 +128,7 @@ macro_rules! lane_scalar {
         $flush:expr,
         $sin:expr,
         $cos:expr,
+        $sin_cos:expr,
         $doc:literal
     ) => {
         #[doc = $doc]
@@ -143,6 +152,7 @@ macro_rules! lane_scalar {
         // Everything but exp, sin and cos is the element type's own (`scalar_real!`).
         impl Real for $name {
             type Mask = bool;
+            const CONTRACTS: bool = true;
             #[inline(always)]
             fn c(x: f64) -> Self {
                 $name(<$e as Real>::c(x))
@@ -154,6 +164,10 @@ macro_rules! lane_scalar {
             #[inline(always)]
             fn exp(self) -> Self {
                 $name($exp(self.0))
+            }
+            #[inline(always)]
+            fn madd(self, a: Self, b: Self) -> Self {
+                $name(<$e>::mul_add(self.0, a.0, b.0))
             }
             #[inline(always)]
             fn flush_tiny(self) -> Self {
@@ -170,6 +184,11 @@ macro_rules! lane_scalar {
             #[inline(always)]
             fn cos(self) -> Self {
                 $name($cos(self.0))
+            }
+            #[inline(always)]
+            fn sin_cos(self) -> (Self, Self) {
+                let (s, c) = $sin_cos(self.0);
+                ($name(s), $name(c))
             }
             #[inline(always)]
             fn sqrt(self) -> Self {
@@ -241,6 +260,7 @@ lane_scalar!(
     |x: f64| x,
     kernels::sin::<f64>,
     kernels::cos::<f64>,
+    kernels::sin_cos_pair::<f64>,
     "One plant in f64 computed exactly as one lane of the SIMD lane types computes it: IEEE \
      f64 arithmetic, the same sin and cos as `f64`, and the lane types' exp \
      ([`kernels::exp_fma`], with fused multiply-adds). The traced runs that must reproduce a \
@@ -261,6 +281,10 @@ lane_scalar!(
     },
     |x: f32| kernels::sin::<f64>(f64::from(x)) as f32,
     |x: f32| kernels::cos::<f64>(f64::from(x)) as f32,
+    |x: f32| {
+        let (s, c) = kernels::sin_cos_pair::<f64>(f64::from(x));
+        (s as f32, c as f32)
+    },
     "One plant in f32 computed exactly as one lane of the f32 lane types computes it: IEEE \
      f32 arithmetic, [`kernels::exp_f32`], and sin and cos as the f64 kernels rounded to f32. \
      What `replay` uses for a plant of an f32 lane-path campaign; `f32` (the standard \

@@ -5,20 +5,22 @@
 //!
 //! The per-component combinations ([`stage_input`], [`accumulate`], [`combine`]) are
 //! functions of their own, so that the GPU kernels, which run the stages in a loop, are
-//! generated from the same arithmetic.
+//! generated from the same arithmetic. Each product-and-sum in them is [`Real::madd`]: as
+//! written in the reference types (`x + c·k` and `c·k + x` are the same IEEE value), one
+//! fused multiply-add in the lane arithmetic.
 
 use crate::real::Real;
 
 /// A stage's input x + c·k (c = h/2 or h).
 #[inline(always)]
 pub fn stage_input<T: Real>(x: T, c: T, k: T) -> T {
-    x + c * k
+    c.madd(k, x)
 }
 
 /// The weighted sum of the stages: acc + 2k (stages 2 and 3).
 #[inline(always)]
 pub fn accumulate<T: Real>(acc: T, k: T) -> T {
-    acc + T::c(2.0) * k
+    T::c(2.0).madd(k, acc)
 }
 
 /// The step's result x + h/6 (acc + k4), with `acc` = k1 + 2k2 + 2k3.
@@ -30,7 +32,7 @@ pub fn combine<T: Real>(x: T, sixth: T, acc: T, k4: T) -> T {
 /// x + h/6 · sum, with `sum` = k1 + 2k2 + 2k3 + k4 ([`combine`] with the sum formed).
 #[inline(always)]
 pub fn finish<T: Real>(x: T, sixth: T, sum: T) -> T {
-    x + sixth * sum
+    sixth.madd(sum, x)
 }
 
 /// The sum's update at one stage, with the stage's weights: a·acc + b·k, where
@@ -42,7 +44,7 @@ pub fn finish<T: Real>(x: T, sixth: T, sum: T) -> T {
 /// the stage (a CPU Vulkan driver executes every branch of such a loop under a mask).
 #[inline(always)]
 pub fn stage_sum<T: Real>(acc: T, a: T, b: T, k: T) -> T {
-    a * acc + b * k
+    b.madd(k, a * acc)
 }
 
 /// The weights (a, b) of [`stage_sum`] at stages 1..4.

@@ -66,6 +66,8 @@ pub trait LaneMath: Sized {
     fn lane_sin(self) -> Self;
     /// cos x.
     fn lane_cos(self) -> Self;
+    /// (sin x, cos x) as [`LaneMath::lane_sin`] and [`LaneMath::lane_cos`] give them.
+    fn lane_sin_cos(self) -> (Self, Self);
 }
 
 /// Defines a lane type `$name` of `$n` lanes of `$e` (f64 or f32) kept in `$store`, its mask
@@ -197,6 +199,7 @@ macro_rules! lane_type {
 
         impl $crate::real::Real for $name {
             type Mask = $mask;
+            const CONTRACTS: bool = true;
             #[inline(always)]
             fn c(x: f64) -> Self {
                 Self::from_array([x as $e; $n])
@@ -214,6 +217,15 @@ macro_rules! lane_type {
                 $crate::real::lanes::elementwise::LaneMath::lane_exp_nonpositive(self)
             }
             #[inline(always)]
+            fn madd(self, a: Self, b: Self) -> Self {
+                let (x, a, b) = (self.to_array(), a.to_array(), b.to_array());
+                let mut o = [0.0; $n];
+                for i in 0..$n {
+                    o[i] = $e::mul_add(x[i], a[i], b[i]);
+                }
+                Self::from_array(o)
+            }
+            #[inline(always)]
             fn flush_tiny(self) -> Self {
                 $crate::real::lanes::elementwise::LaneMath::lane_flush_tiny(self)
             }
@@ -228,6 +240,10 @@ macro_rules! lane_type {
             #[inline(always)]
             fn cos(self) -> Self {
                 $crate::real::lanes::elementwise::LaneMath::lane_cos(self)
+            }
+            #[inline(always)]
+            fn sin_cos(self) -> (Self, Self) {
+                $crate::real::lanes::elementwise::LaneMath::lane_sin_cos(self)
             }
             #[inline(always)]
             fn sqrt(self) -> Self {
@@ -278,25 +294,33 @@ macro_rules! lane_type {
             }
             #[inline(always)]
             fn insane(plant: &[Self], rest: &[&[Self]], bound: f64) -> $mask {
-                // 0·v is 0 for finite v and NaN otherwise, so the sum is NaN exactly where
-                // some v is not finite (four partial sums keep the additions independent;
-                // any order gives 0 or NaN). max |v| over the plant states catches the
+                // The sum of v − v is NaN exactly where some v is not finite (four partial
+                // sums keep the additions independent; any order gives 0 or NaN). max |v|
+                // over the plant states catches the
                 // bound (a NaN there is caught by the sum), compared in f64 so that the
                 // bound need not be representable in `$e`.
                 use $crate::real::Real;
                 let zero = Self::c(0.0);
                 let mut fin = [zero; 4];
                 let mut big = [0.0; $n];
+                // v − v is 0 for finite v and NaN otherwise (additions, which leave the
+                // multiplier ports to the equations).
                 for v in plant {
-                    fin[0] += zero * *v;
+                    fin[0] += *v - *v;
                     let a = v.abs().to_array();
                     for i in 0..$n {
                         big[i] = if a[i] > big[i] { a[i] } else { big[i] };
                     }
                 }
                 for part in rest {
-                    for (k, v) in part.iter().enumerate() {
-                        fin[k % 4] += zero * *v;
+                    let mut quads = part.chunks_exact(4);
+                    for q in &mut quads {
+                        for k in 0..4 {
+                            fin[k] += q[k] - q[k];
+                        }
+                    }
+                    for (k, v) in quads.remainder().iter().enumerate() {
+                        fin[k] += *v - *v;
                     }
                 }
                 let fin = ((fin[0] + fin[1]) + (fin[2] + fin[3])).to_array();
@@ -386,6 +410,10 @@ macro_rules! lane_math {
             fn lane_cos(self) -> Self {
                 $crate::real::kernels::cos(self)
             }
+            #[inline(always)]
+            fn lane_sin_cos(self) -> (Self, Self) {
+                $crate::real::kernels::sin_cos_pair(self)
+            }
         }
 
         impl $crate::real::kernels::KernelReal for $name {
@@ -469,6 +497,11 @@ macro_rules! lane_math {
             #[inline(always)]
             fn lane_cos(self) -> Self {
                 Self::narrow($crate::real::kernels::cos(self.widen()))
+            }
+            #[inline(always)]
+            fn lane_sin_cos(self) -> (Self, Self) {
+                let (s, c) = $crate::real::kernels::sin_cos_pair(self.widen());
+                (Self::narrow(s), Self::narrow(c))
             }
         }
 

@@ -48,10 +48,19 @@ fn check<L: Lanes>(seed: u64) {
         // −|x| (NaN stays NaN): the arguments `exp_nonpositive` is promised.
         let vn = -v.abs();
         type Pair<L> = (&'static str, fn(L) -> L, fn(T<L>) -> T<L>);
-        let fs: [(Pair<L>, bool); 6] = [
+        let fs: [(Pair<L>, bool); 8] = [
             (("exp", L::exp, <T<L> as Real>::exp), false),
             (("sin", L::sin, <T<L> as Real>::sin), false),
             (("cos", L::cos, <T<L> as Real>::cos), false),
+            // The pair: each of its values equals the twin's sin and cos.
+            (
+                ("sin_cos.0", |x| L::sin_cos(x).0, <T<L> as Real>::sin),
+                false,
+            ),
+            (
+                ("sin_cos.1", |x| L::sin_cos(x).1, <T<L> as Real>::cos),
+                false,
+            ),
             (
                 (
                     "exp_nonpositive",
