@@ -132,7 +132,7 @@ impl<const L: bool> Real for P<L> {
     #[track_caller]
     fn sin(self) -> P<L> {
         if L {
-            unary(self, "sin", |x| kernels::sin::<f64>(f64::from(x)) as f32)
+            unary(self, "sin", |x| Real::sin(LaneF32(x)).0)
         } else {
             unary(self, "sin", f32::sin)
         }
@@ -140,7 +140,7 @@ impl<const L: bool> Real for P<L> {
     #[track_caller]
     fn cos(self) -> P<L> {
         if L {
-            unary(self, "cos", |x| kernels::cos::<f64>(f64::from(x)) as f32)
+            unary(self, "cos", |x| Real::cos(LaneF32(x)).0)
         } else {
             unary(self, "cos", f32::cos)
         }

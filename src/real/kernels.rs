@@ -388,12 +388,72 @@ pub fn cos<T: KernelReal>(x: T) -> T {
     }
 }
 
-/// What [`exp_f32`] needs beyond [`Real`]: the f32 lane types and `f32` itself.
+/// What [`exp_f32`] and [`sin_cos_f32`] need beyond [`Real`]: the f32 lane types and `f32`
+/// itself.
 pub trait KernelF32: Real {
     /// 2^k for integer-valued k in [−126, 127] (exact), from exponent bits.
     fn pow2i_f32(k: Self) -> Self;
     /// self·a + b with one rounding (a fused multiply-add).
     fn mul_add_f32(self, a: Self, b: Self) -> Self;
+    /// Where integer-valued n (|n| < 2^22) has bit `b` (0 or 1) of its two's complement set.
+    fn int_bit_f32(n: Self, b: u32) -> Self::Mask;
+}
+
+/// Bit `b` of integer-valued n (|n| < 2^22) in two's complement: the low bits of the
+/// mantissa of n + 1.5·2^23.
+#[inline(always)]
+pub fn int_bit_f32_bits(n: f32, b: u32) -> bool {
+    ((n + TO_INT_F32 as f32).to_bits() >> b) & 1 == 1
+}
+
+/// Largest |x| that [`sin_cos_f32`] reduces (below 2^16 π/2, where j·PIO2_F32[0] is exact
+/// and the three-part reduction holds its accuracy); the f32 lanes take larger arguments
+/// to the f64 kernels.
+pub const TRIG_MAX_F32: f64 = 65_536.0;
+/// 2/π.
+const TWO_OVER_PI: f64 = std::f64::consts::FRAC_2_PI;
+/// π/2 in three f32 parts (Cephes' `sinf` DP1..DP3 doubled), the first two short enough
+/// that j·part is exact for the j of [`TRIG_MAX_F32`].
+const PIO2_F32: [f64; 3] = [
+    1.570_312_5,
+    4.837_512_969_970_703e-4,
+    7.549_789_954_891_882e-8,
+];
+/// Cephes' `sinf` polynomial on [−π/4, π/4]: sin y ≈ y + y z (S0 + z (S1 + z S2)), z = y².
+const SIN_F32: [f64; 3] = [-1.666_665_461_1e-1, 8.332_160_873_6e-3, -1.951_529_589_1e-4];
+/// Cephes' `cosf` polynomial: cos y ≈ 1 − z/2 + z² (C0 + z (C1 + z C2)).
+const COS_F32: [f64; 3] = [
+    4.166_664_568_298_827e-2,
+    -1.388_731_625_493_765e-3,
+    2.443_315_711_809_948e-5,
+];
+
+/// (sin x, cos x) in f32 for the f32 lane types (and `crate::real::scalar::LaneF32`), for
+/// |x| ≤ [`TRIG_MAX_F32`]: the reduction x = j π/2 + y (Cody–Waite, three parts) and the
+/// polynomials of Cephes' `sinf` and `cosf` with fused multiply-adds, the quadrant by
+/// selects: the sincos of the WGSL kernels (`shaders/common.wgsl`), within 2 ulp of the
+/// correctly rounded result, or 2⁻²⁴ absolute where the result is below 1 (`tests`). What
+/// the caller does above the bound is its own (the f32 lanes take the f64 kernels there).
+#[inline(always)]
+pub fn sin_cos_f32<T: KernelF32>(x: T) -> (T, T) {
+    let j = x.mul_add_f32(T::c(TWO_OVER_PI), T::c(TO_INT_F32)) - T::c(TO_INT_F32);
+    let y = (-j).mul_add_f32(T::c(PIO2_F32[0]), x);
+    let y = (-j).mul_add_f32(T::c(PIO2_F32[1]), y);
+    let y = (-j).mul_add_f32(T::c(PIO2_F32[2]), y);
+    let z = y * y;
+    let ps = z
+        .mul_add_f32(T::c(SIN_F32[2]), T::c(SIN_F32[1]))
+        .mul_add_f32(z, T::c(SIN_F32[0]));
+    let sp = (y * z).mul_add_f32(ps, y);
+    let pc = z
+        .mul_add_f32(T::c(COS_F32[2]), T::c(COS_F32[1]))
+        .mul_add_f32(z, T::c(COS_F32[0]));
+    let cp = (z * z).mul_add_f32(pc, z.mul_add_f32(T::c(-0.5), T::one()));
+    let by_quadrant = |q: T| {
+        let v = T::select(T::int_bit_f32(q, 0), cp, sp);
+        T::select(T::int_bit_f32(q, 1), -v, v)
+    };
+    (by_quadrant(j), by_quadrant(j + T::one()))
 }
 
 /// 1.5·2^23: adding and subtracting it rounds an f32 to an integer (|x| < 2^22).
@@ -487,6 +547,10 @@ impl KernelF32 for f32 {
     #[inline(always)]
     fn pow2i_f32(k: f32) -> f32 {
         pow2i_f32_bits(k)
+    }
+    #[inline(always)]
+    fn int_bit_f32(n: f32, b: u32) -> bool {
+        int_bit_f32_bits(n, b)
     }
     #[inline(always)]
     fn mul_add_f32(self, a: f32, b: f32) -> f32 {
@@ -740,6 +804,62 @@ mod tests {
                 canonical(c),
                 canonical(cos::<f64>(x)),
                 "f64 sin_cos({x:e}).1"
+            );
+        }
+    }
+
+    /// `sin_cos_f32` against the correctly rounded f32 results (f64 sin and cos rounded)
+    /// over the range it reduces: within 2 ulp, or 2⁻²⁴ absolute where the result is small
+    /// (the reduction's absolute error then dominates).
+    #[test]
+    fn sin_cos_f32_within_two_ulp() {
+        let ulps32 = |a: f32, b: f32| {
+            let key = |x: f32| {
+                let i = x.to_bits() as i32;
+                if i < 0 {
+                    i32::MIN as i64 - i as i64
+                } else {
+                    i as i64
+                }
+            };
+            key(a).abs_diff(key(b))
+        };
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(32);
+        for (lo, hi) in [
+            (-1e-3, 1e-3),
+            (-4.0, 4.0),
+            (-100.0, 100.0),
+            (-TRIG_MAX_F32, TRIG_MAX_F32),
+        ] {
+            let mut worst = (0u64, 0.0f64, 0.0f32);
+            for i in 0..400_000 {
+                let x = if i < 2000 {
+                    // Near multiples of π/2, where the reduction cancels.
+                    let k = rng.gen_range(-(lo.abs().min(1e4) as i64)..=(hi.min(1e4) as i64));
+                    (k as f64 * std::f64::consts::FRAC_PI_2) as f32
+                } else {
+                    rng.gen_range(lo..hi) as f32
+                };
+                let (s, c) = sin_cos_f32::<f32>(x);
+                for (name, got, want) in [
+                    ("sin", s, f64::from(x).sin()),
+                    ("cos", c, f64::from(x).cos()),
+                ] {
+                    let u = ulps32(got, want as f32);
+                    let abs = (f64::from(got) - want).abs();
+                    assert!(
+                        u <= 2 || abs <= 1.0 / 16_777_216.0,
+                        "{name}({x:e}) = {got:e}, correctly rounded {:e}: {u} ulp, {abs:e} absolute",
+                        want as f32
+                    );
+                    if u > worst.0 {
+                        worst = (u, abs, x);
+                    }
+                }
+            }
+            eprintln!(
+                "sin_cos_f32 on [{lo}, {hi}]: worst {} ulp ({:e} absolute) at {:e}",
+                worst.0, worst.1, worst.2
             );
         }
     }

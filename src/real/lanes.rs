@@ -77,7 +77,7 @@ pub mod portable {
         LaneF32,
         "Eight f32 lanes in an array."
     );
-    lane_math!(f32, F32x8, 8, F64x8);
+    lane_math!(f32, F32x8, M8f, 8, F64x8);
 }
 
 /// Lanes kept in AVX register types, computed with AVX2.
@@ -116,7 +116,7 @@ pub(crate) mod avx2 {
         LaneF32,
         "Eight f32 lanes in one `ymm` register."
     );
-    lane_math!(f32, F32x8, 8, F64x8);
+    lane_math!(f32, F32x8, M8f, 8, F64x8);
 }
 
 /// Eight lanes kept in an AVX-512 register type, computed with AVX-512.

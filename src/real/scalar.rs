@@ -279,14 +279,24 @@ lane_scalar!(
     } else {
         x
     },
-    |x: f32| kernels::sin::<f64>(f64::from(x)) as f32,
-    |x: f32| kernels::cos::<f64>(f64::from(x)) as f32,
-    |x: f32| {
-        let (s, c) = kernels::sin_cos_pair::<f64>(f64::from(x));
-        (s as f32, c as f32)
-    },
+    |x: f32| lane_f32_sin_cos(x).0,
+    |x: f32| lane_f32_sin_cos(x).1,
+    lane_f32_sin_cos,
     "One plant in f32 computed exactly as one lane of the f32 lane types computes it: IEEE \
-     f32 arithmetic, [`kernels::exp_f32`], and sin and cos as the f64 kernels rounded to f32. \
+     f32 arithmetic, [`kernels::exp_f32`], and sin and cos by [`kernels::sin_cos_f32`] (the \
+     f64 kernels rounded to f32 beyond [`kernels::TRIG_MAX_F32`]). \
      What `replay` uses for a plant of an f32 lane-path campaign; `f32` (the standard \
      library's functions) stays the scalar f32 path."
 );
+
+/// sin and cos of the f32 lanes for one plant: [`kernels::sin_cos_f32`], or beyond
+/// [`kernels::TRIG_MAX_F32`] the f64 kernels rounded to f32.
+#[inline(always)]
+fn lane_f32_sin_cos(x: f32) -> (f32, f32) {
+    if x.abs() > kernels::TRIG_MAX_F32 as f32 {
+        let (s, c) = kernels::sin_cos_pair::<f64>(f64::from(x));
+        (s as f32, c as f32)
+    } else {
+        kernels::sin_cos_f32(x)
+    }
+}

@@ -340,9 +340,10 @@ macro_rules! lane_type {
 /// - `f64`: exp is [`exp_fma_with`](crate::real::kernels::exp_fma_with) with its constants
 ///   read from a static table of vectors (`$opaque_exp`: through a pointer the compiler cannot
 ///   see through, see `exp_constants`); sin and cos the shared f64 kernels.
-/// - `f32`: exp is [`exp_f32`](crate::real::kernels::exp_f32); sin and cos are the f64
-///   kernels on `$wide` (the f64 lane type of the same width and instruction set), rounded
-///   to f32 once.
+/// - `f32`: exp is [`exp_f32`](crate::real::kernels::exp_f32); sin and cos are
+///   [`sin_cos_f32`](crate::real::kernels::sin_cos_f32), and beyond its range
+///   ([`TRIG_MAX_F32`](crate::real::kernels::TRIG_MAX_F32)) the f64 kernels on `$wide` (the
+///   f64 lane type of the same width and instruction set), rounded to f32 once.
 macro_rules! lane_math {
     (f64, $name:ident, $mask:ident, $n:literal, $opaque_exp:literal) => {
         impl $name {
@@ -445,7 +446,7 @@ macro_rules! lane_math {
             }
         }
     };
-    (f32, $name:ident, $n:literal, $wide:ty) => {
+    (f32, $name:ident, $mask:ident, $n:literal, $wide:ty) => {
         impl $name {
             /// The lanes widened to f64 (exact).
             #[inline(always)]
@@ -492,16 +493,27 @@ macro_rules! lane_math {
             }
             #[inline(always)]
             fn lane_sin(self) -> Self {
-                Self::narrow($crate::real::kernels::sin(self.widen()))
+                self.lane_sin_cos().0
             }
             #[inline(always)]
             fn lane_cos(self) -> Self {
-                Self::narrow($crate::real::kernels::cos(self.widen()))
+                self.lane_sin_cos().1
             }
             #[inline(always)]
             fn lane_sin_cos(self) -> (Self, Self) {
-                let (s, c) = $crate::real::kernels::sin_cos_pair(self.widen());
-                (Self::narrow(s), Self::narrow(c))
+                use $crate::real::Real;
+                let (s, c) = $crate::real::kernels::sin_cos_f32(self);
+                // Beyond the f32 reduction's range: the f64 kernels, lane by lane.
+                let big = self.abs().gt(Self::c($crate::real::kernels::TRIG_MAX_F32));
+                if Self::any(big) {
+                    let (s64, c64) = $crate::real::kernels::sin_cos_pair(self.widen());
+                    (
+                        Self::select(big, Self::narrow(s64), s),
+                        Self::select(big, Self::narrow(c64), c),
+                    )
+                } else {
+                    (s, c)
+                }
             }
         }
 
@@ -518,6 +530,15 @@ macro_rules! lane_math {
                     o[i] = f32::mul_add(x[i], a[i], b[i]);
                 }
                 Self::from_array(o)
+            }
+            #[inline(always)]
+            fn int_bit_f32(n: Self, b: u32) -> $mask {
+                let a = n.to_array();
+                let mut o = [false; $n];
+                for i in 0..$n {
+                    o[i] = $crate::real::kernels::int_bit_f32_bits(a[i], b);
+                }
+                $mask(o)
             }
         }
     };
