@@ -8,10 +8,12 @@
 //!   generated (the GPU backend).
 //!
 //! For `f64`, exp, sin and cos are the project's own [`kernels`] (within 1 ulp), written once
-//! for one plant and for vectors of plants. The lane types' exp uses fused multiply-adds
-//! ([`kernels::exp_fma`]) and the scalar `f64`'s does not, so the two agree within 1 ulp per
-//! call and within 1e-9 relative on a run's metrics; [`scalar::LaneF64`] is one plant computed with
-//! the lanes' arithmetic, bit for bit.
+//! for one plant and for vectors of plants. The lane arithmetic fuses multiply-adds: in its
+//! exp ([`kernels::exp_fma`]), wherever the equations write [`Real::madd`], and in the
+//! adaptation laws it regroups ([`Real::CONTRACTS`]); the scalar `f64` does none of this, so
+//! the two agree within 1 ulp per exp and within 1e-9 relative on a run's metrics (3.9·10⁻¹⁴
+//! on the default campaign); [`scalar::LaneF64`] is one plant computed with the lanes'
+//! arithmetic, bit for bit.
 //!
 //! Everything the equations need is here: arithmetic, `exp`, `sin`, `cos`, `sqrt`, `abs`,
 //! comparisons that yield a [`Real::Mask`], and [`Real::select`] in place of branches on

@@ -18,15 +18,18 @@
 //! does not change, so in a portable build they use SSE2 even inside an AVX-512 function.
 //!
 //! Every operation is the IEEE element-wise one (+, −, ×, ÷, √, |x|, −x, fused
-//! multiply-add, ordered comparisons, blends). In f64, sin/cos are the shared
+//! multiply-add, ordered comparisons, blends); [`super::Real::madd`] is a fused
+//! multiply-add and [`super::Real::CONTRACTS`] holds (the regrouped adaptation laws), as in
+//! the scalar twins. In f64, sin/cos are the shared
 //! [`super::kernels`] and exp is [`super::kernels::exp_fma`] (as
 //! [`super::kernels::exp_fma_with`], its constants read from a table, and without the
 //! overflow handling for the networks' non-positive arguments,
 //! [`super::Real::exp_nonpositive`]), so lane j of a result is bit-identical to the
 //! [`super::scalar::LaneF64`] computation on lane j of the arguments, whatever the width and
 //! the instruction set (and within 1 ulp of `f64`'s exp). In f32, exp is
-//! [`super::kernels::exp_f32`] and sin/cos are the f64 kernels rounded to f32, bit-identical
-//! to [`super::scalar::LaneF32`]; and there, alone, [`super::Real::flush_tiny`] and
+//! [`super::kernels::exp_f32`] and sin/cos are [`super::kernels::sin_cos_f32`] (the f64
+//! kernels rounded to f32 beyond its range), bit-identical to [`super::scalar::LaneF32`];
+//! and there, alone, [`super::Real::flush_tiny`] and
 //! [`super::Real::exp_nonpositive_flushed`] take values below 2⁻⁴⁰ in the networks' products
 //! as 0, which keeps every intermediate normal (a subnormal result costs a microcode assist
 //! for the whole vector: docs/performance.md, "Eighth pass").

@@ -5,8 +5,8 @@
 //! It mirrors [`super::run::simulate_loop`] lane by lane: each lane has its own step `dt` (s),
 //! number of steps, settling sample and metrics accumulator, samples at t = n·dt after each
 //! step, and the same divergence test after each memory update. Every vector operation is
-//! the element-wise IEEE operation (exp with fused multiply-adds, [`crate::real::kernels`]),
-//! so each plant's metrics, `t_diverged`, step count and final state are bit-identical to
+//! the element-wise IEEE operation (exp with fused multiply-adds, [`crate::real::kernels`];
+//! `Real::madd` fused and the adaptation laws regrouped, `Real::CONTRACTS`), so each plant's metrics, `t_diverged`, step count and final state are bit-identical to
 //! the scalar loop in [`crate::real::scalar::LaneF64`], whichever lane, pack, width, thread or chunk
 //! it runs in, and within 1e-9 relative of the `f64` reference path (`tests/lanes.rs`).
 //! The f32 lanes ([`LaneConfig::f32`]) are bit-identical to
