@@ -40,27 +40,22 @@ pub fn slot_forward<T: Real>(x: T, mu: T, a: T, m: T, d: T, theta: T) -> SlotFwd
         0,
         #[inline(always)]
         || {
+            // u = x + θμ and z² − 1 as `Real::madd` (fused in the lanes).
             let inv_d = T::one() / d;
-            let z = slot_z(x, mu, m, theta, inv_d);
+            let z = (theta.madd(mu, x) - m) * inv_d;
             let e = gaussian(z);
             SlotFwd {
                 z,
                 inv_d,
                 phi: wavelet(z, e),
-                dphi: wavelet_slope(z, e),
+                dphi: z.madd(z, -T::one()) * e,
                 ax: a * x,
             }
         },
     )
 }
 
-/// z = (u − m)·(1/d) with u = x + θμ (a [`Real::madd`]: fused in the lanes), given 1/d.
-#[inline(always)]
-fn slot_z<T: Real>(x: T, mu: T, m: T, theta: T, inv_d: T) -> T {
-    (theta.madd(mu, x) - m) * inv_d
-}
-
-/// e^{−z²/2}.
+/// e^{−z²/2}, the Gaussian of [`slot_forward`] and [`slot_memory`].
 #[inline(always)]
 fn gaussian<T: Real>(z: T) -> T {
     (-T::c(0.5) * z * z).exp_nonpositive_flushed()
@@ -70,12 +65,6 @@ fn gaussian<T: Real>(z: T) -> T {
 #[inline(always)]
 fn wavelet<T: Real>(z: T, e: T) -> T {
     -z * e
-}
-
-/// φ'(z) = (z² − 1) e^{−z²/2} (z² − 1 a [`Real::madd`]), given e = e^{−z²/2}.
-#[inline(always)]
-fn wavelet_slope<T: Real>(z: T, e: T) -> T {
-    z.madd(z, -T::one()) * e
 }
 
 /// Θ of one slot given P_k = Π_{l≠k} φ(z_l): [∂y/∂a_k, ∂y/∂m_k, ∂y/∂d_k, ∂y/∂θ_k].
@@ -130,16 +119,10 @@ pub fn slot_memory<T: Real>(x: T, mu: T, m: T, d: T, theta: T) -> T {
         0,
         #[inline(always)]
         || {
-            let z = memory_z(x, mu, m, d, theta);
+            let z = (theta.madd(mu, x) - m) / d;
             wavelet(z, gaussian(z))
         },
     )
-}
-
-/// z = (u − m)/d with u = x + θμ, as a quotient ([`slot_memory`]).
-#[inline(always)]
-fn memory_z<T: Real>(x: T, mu: T, m: T, d: T, theta: T) -> T {
-    (theta.madd(mu, x) - m) / d
 }
 
 /// Output of one network.

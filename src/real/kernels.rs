@@ -783,28 +783,22 @@ mod tests {
             r * [4.0, 100.0, TRIG_MAX, 4.0 * TRIG_MAX][i % 4]
         });
         for x in specials.into_iter().chain(randoms) {
-            let (s, c) = sin_cos_pair::<f64>(x);
-            assert_eq!(
-                canonical(s),
-                canonical(sin::<f64>(x)),
-                "sin({x:e}): pair {s:e}"
-            );
-            assert_eq!(
-                canonical(c),
-                canonical(cos::<f64>(x)),
-                "cos({x:e}): pair {c:e}"
-            );
-            let (s, c) = <f64 as Real>::sin_cos(x);
-            assert_eq!(
-                canonical(s),
-                canonical(sin::<f64>(x)),
-                "f64 sin_cos({x:e}).0"
-            );
-            assert_eq!(
-                canonical(c),
-                canonical(cos::<f64>(x)),
-                "f64 sin_cos({x:e}).1"
-            );
+            let (want_s, want_c) = (sin::<f64>(x), cos::<f64>(x));
+            for (name, (s, c)) in [
+                ("sin_cos_pair", sin_cos_pair::<f64>(x)),
+                ("f64 sin_cos", <f64 as Real>::sin_cos(x)),
+            ] {
+                assert_eq!(
+                    canonical(s),
+                    canonical(want_s),
+                    "{name}({x:e}).0 {s:e}, sin {want_s:e}"
+                );
+                assert_eq!(
+                    canonical(c),
+                    canonical(want_c),
+                    "{name}({x:e}).1 {c:e}, cos {want_c:e}"
+                );
+            }
         }
     }
 

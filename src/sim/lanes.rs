@@ -6,9 +6,9 @@
 //! number of steps, settling sample and metrics accumulator, samples at t = n·dt after each
 //! step, and the same divergence test after each memory update. Every vector operation is
 //! the element-wise IEEE operation (exp with fused multiply-adds, [`crate::real::kernels`];
-//! `Real::madd` fused and the adaptation laws regrouped, `Real::CONTRACTS`), so each plant's metrics, `t_diverged`, step count and final state are bit-identical to
-//! the scalar loop in [`crate::real::scalar::LaneF64`], whichever lane, pack, width, thread or chunk
-//! it runs in, and within 1e-9 relative of the `f64` reference path (`tests/lanes.rs`).
+//! `Real::madd` fused and the adaptation laws regrouped, `Real::CONTRACTS`), so each plant's
+//! metrics, `t_diverged`, step count and final state are bit-identical to the scalar loop in
+//! [`crate::real::scalar::LaneF64`], whichever lane, pack, width, thread or chunk it runs in, and within 1e-9 relative of the `f64` reference path (`tests/lanes.rs`).
 //! The f32 lanes ([`LaneConfig::f32`]) are bit-identical to
 //! [`crate::real::scalar::LaneF32`] in the same way, and agree with the scalar `f32` path
 //! (the standard library's exp, sin and cos) as two f32 computations do (`tests/lanes_f32.rs`).

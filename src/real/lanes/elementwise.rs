@@ -294,17 +294,16 @@ macro_rules! lane_type {
             }
             #[inline(always)]
             fn insane(plant: &[Self], rest: &[&[Self]], bound: f64) -> $mask {
-                // The sum of v − v is NaN exactly where some v is not finite (four partial
-                // sums keep the additions independent; any order gives 0 or NaN). max |v|
-                // over the plant states catches the
-                // bound (a NaN there is caught by the sum), compared in f64 so that the
-                // bound need not be representable in `$e`.
+                // v − v is 0 for finite v and NaN otherwise (an addition, which leaves the
+                // multiplier ports to the equations), so the sum is NaN exactly where some v
+                // is not finite (four partial sums keep the additions independent; any order
+                // gives 0 or NaN). max |v| over the plant states catches the bound (a NaN
+                // there is caught by the sum), compared in f64 so that the bound need not be
+                // representable in `$e`.
                 use $crate::real::Real;
                 let zero = Self::c(0.0);
                 let mut fin = [zero; 4];
                 let mut big = [0.0; $n];
-                // v − v is 0 for finite v and NaN otherwise (additions, which leave the
-                // multiplier ports to the equations).
                 for v in plant {
                     fin[0] += *v - *v;
                     let a = v.abs().to_array();
@@ -437,12 +436,8 @@ macro_rules! lane_math {
             }
             #[inline(always)]
             fn mul_add(self, a: Self, b: Self) -> Self {
-                let (x, a, b) = (self.to_array(), a.to_array(), b.to_array());
-                let mut o = [0.0; $n];
-                for i in 0..$n {
-                    o[i] = f64::mul_add(x[i], a[i], b[i]);
-                }
-                Self::from_array(o)
+                // The lane types' `madd` is the fused multiply-add.
+                $crate::real::Real::madd(self, a, b)
             }
         }
     };
@@ -524,12 +519,8 @@ macro_rules! lane_math {
             }
             #[inline(always)]
             fn mul_add_f32(self, a: Self, b: Self) -> Self {
-                let (x, a, b) = (self.to_array(), a.to_array(), b.to_array());
-                let mut o = [0.0; $n];
-                for i in 0..$n {
-                    o[i] = f32::mul_add(x[i], a[i], b[i]);
-                }
-                Self::from_array(o)
+                // The lane types' `madd` is the fused multiply-add.
+                $crate::real::Real::madd(self, a, b)
             }
             #[inline(always)]
             fn int_bit_f32(n: Self, b: u32) -> $mask {
