@@ -319,27 +319,70 @@ fn output_adapt_contracted<T: Real, const N: usize>(
     sigma: T,
     mut put: impl FnMut(usize, T),
 ) -> T {
-    let mut f_slot = std::mem::MaybeUninit::uninit();
-    let (f, phi, ax) = forwards::<T, N>(w, mu, x, &mut f_slot);
+    // One forward pass keeps per slot only what the backward pass reads (z, φ'/d, φ and the
+    // prefix product), and sums the linear part and the product of the φ as it goes:
+    // [`combine`]'s operations in its order, without arrays of every slot quantity
+    // copied in between (docs/performance.md, "Tenth pass").
+    let mut run = T::one();
+    let mut lin = T::zero();
+    let mut b_slot = std::mem::MaybeUninit::uninit();
+    let b: &[SlotBack<T>; N] = crate::real::array_in(
+        &mut b_slot,
+        #[inline(always)]
+        |k| {
+            let f = slot_forward(
+                x[k],
+                mu[k],
+                w[w_a(N, k)],
+                w[w_m(N, k)],
+                w[w_d(N, k)],
+                w[w_theta(N, k)],
+            );
+            lin += f.ax;
+            let prefix = run;
+            run *= f.phi;
+            SlotBack {
+                z: f.z,
+                dphi_d: f.dphi * f.inv_d,
+                phi: f.phi,
+                prefix,
+            }
+        },
+    );
     let wout = w[w_out(N)];
-    let (y, big_phi, prefix) = combine(&phi, &ax, wout);
+    let big_phi = run.flush_tiny();
+    let y = wout * big_phi + lin;
     let ls = lambda * s;
     let neg_lsig = -(lambda * sigma);
     let wls = (wout.flush_tiny() * ls).flush_tiny();
     let mut suffix = T::one();
     for k in (0..N).rev() {
-        let p = (prefix[k] * suffix).flush_tiny();
-        let g = ((wls * p) * (f[k].dphi * f[k].inv_d)).flush_tiny();
+        let bk = &b[k];
+        let p = (bk.prefix * suffix).flush_tiny();
+        let g = ((wls * p) * bk.dphi_d).flush_tiny();
         let (ja, jm, jd, jt) = (w_a(N, k), w_m(N, k), w_d(N, k), w_theta(N, k));
         put(ja, neg_lsig.madd(w[ja], x[k] * ls));
         put(jm, neg_lsig.madd(w[jm], -g));
-        put(jd, neg_lsig.madd(w[jd], -(g * f[k].z)));
+        put(jd, neg_lsig.madd(w[jd], -(g * bk.z)));
         put(jt, neg_lsig.madd(w[jt], g * mu[k]));
-        suffix *= phi[k];
+        suffix *= bk.phi;
     }
     let jw = w_out(N);
     put(jw, neg_lsig.madd(w[jw], big_phi * ls));
     y
+}
+
+/// What [`output_adapt_contracted`]'s backward pass reads of one slot.
+#[derive(Clone, Copy)]
+struct SlotBack<T> {
+    /// z_k.
+    z: T,
+    /// φ'(z_k)/d_k, as the product φ'(z_k)·(1/d_k).
+    dphi_d: T,
+    /// φ(z_k).
+    phi: T,
+    /// Π_{l<k} φ(z_l).
+    prefix: T,
 }
 
 /// The memory update after a step: μ_k ← φ(z_k) at the new state, with the old μ inside u_k.

@@ -216,7 +216,8 @@ pub fn exp_fma_with<T: KernelReal>(x: T, t: &[T; EXP_FMA_LEN], nonpositive: bool
     let b1 = a3.mul_add(r2, a2);
     let b2 = c(10).mul_add(r2, a4);
     let p = b2.mul_add(r8, b1.mul_add(r4, b0));
-    let y = t[slot::ONE] + r2.mul_add(p, r);
+    // e^r − 1; the result is (1 + that)·2^k.
+    let em1 = r2.mul_add(p, r);
     // Below k = −1021, y·2^k (y ≥ 1/√2) could be subnormal: such lanes give 0, and their k
     // is replaced so that no lane computes a subnormal (on x86 every operation with a
     // subnormal result takes a microcode assist of about a hundred cycles, for the whole
@@ -226,12 +227,18 @@ pub fn exp_fma_with<T: KernelReal>(x: T, t: &[T; EXP_FMA_LEN], nonpositive: bool
     // One factor 2^k is exact and normal for k in [−1021, 1023]; y·2^k then rounds once,
     // as y·2^k1·2^k2 does (k = 1024, 1025: results near or beyond f64::MAX; x ≤ 0 gives
     // k ≤ 0).
+    //
+    // With one factor s = 2^k, (1 + em1)·s is one fused multiply-add em1·s + s: it rounds
+    // (1 + em1)·s once, which (s a power of two, the result normal) is round(1 + em1)·s,
+    // the bits of rounding y = 1 + em1 and then scaling, one dependent operation sooner.
     let e = if !nonpositive && T::any(k.gt(t[slot::K_ONE_FACTOR])) {
+        let y = t[slot::ONE] + em1;
         let k1 = round_int(k * T::c(0.5));
         let k2 = k - k1;
         y * T::pow2i(k1) * T::pow2i(k2)
     } else {
-        y * T::pow2i(k)
+        let s = T::pow2i(k);
+        em1.mul_add(s, s)
     };
     T::select(tiny, T::zero(), e)
 }
