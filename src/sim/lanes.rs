@@ -45,22 +45,23 @@ pub struct LaneConfig {
 }
 
 impl LaneConfig {
-    /// The best width for this processor: 8 lanes with AVX-512, else 4 (AVX2, or the
-    /// portable code).
+    /// The best width for this processor: 8 lanes with AVX-512 (one `zmm`) or AVX2 (two
+    /// `ymm`, faster than 4 lanes in one since the networks keep less in memory:
+    /// docs/performance.md, "Tenth pass"), else 4 (the portable code).
     pub fn auto() -> Self {
-        if Isa::Avx512.available() {
+        if Isa::Avx2.available() {
             Self::new(8).expect("8 lanes are supported")
         } else {
             Self::new(4).expect("4 lanes are supported")
         }
     }
 
-    /// `lanes` (4 or 8) plants per vector with the best instruction set for that width: 8
-    /// with AVX-512, 4 with AVX2, otherwise the portable code.
+    /// `lanes` (4 or 8) plants per vector with the best instruction set for that width:
+    /// AVX-512 for 8 where there is one, AVX2, otherwise the portable code.
     pub fn new(lanes: usize) -> Result<Self, String> {
         let isa = match lanes {
             8 if Isa::Avx512.available() => Isa::Avx512,
-            4 if Isa::Avx2.available() => Isa::Avx2,
+            4 | 8 if Isa::Avx2.available() => Isa::Avx2,
             4 | 8 => Isa::Portable,
             _ => return Err(format!("{lanes} lanes: expected 1 (scalar), 4 or 8")),
         };

@@ -296,33 +296,50 @@ macro_rules! lane_type {
             fn insane(plant: &[Self], rest: &[&[Self]], bound: f64) -> $mask {
                 // v − v is 0 for finite v and NaN otherwise (an addition, which leaves the
                 // multiplier ports to the equations), so the sum is NaN exactly where some v
-                // is not finite (four partial sums keep the additions independent; any order
-                // gives 0 or NaN). max |v| over the plant states catches the bound (a NaN
-                // there is caught by the sum), compared in f64 so that the bound need not be
-                // representable in `$e`.
+                // is not finite (any order gives 0 or NaN). max |v| over the plant states
+                // catches the bound (a NaN there is caught by the sum), compared in f64 so
+                // that the bound need not be representable in `$e`.
+                //
+                // The other states need only be finite. Their plain sum (four partial sums,
+                // one addition a value) is finite where they all are, unless the finite
+                // values' sum overflows: only a lane whose sum is not finite takes the exact
+                // test, so the result is the exact test's (docs/performance.md, "Tenth
+                // pass": a third of the instructions of v − v for every value).
                 use $crate::real::Real;
                 let zero = Self::c(0.0);
-                let mut fin = [zero; 4];
+                let mut fin = zero;
                 let mut big = [0.0; $n];
                 for v in plant {
-                    fin[0] += *v - *v;
+                    fin += *v - *v;
                     let a = v.abs().to_array();
                     for i in 0..$n {
                         big[i] = if a[i] > big[i] { a[i] } else { big[i] };
                     }
                 }
+                let mut sum = [zero; 4];
                 for part in rest {
                     let mut quads = part.chunks_exact(4);
                     for q in &mut quads {
                         for k in 0..4 {
-                            fin[k] += q[k] - q[k];
+                            sum[k] += q[k];
                         }
                     }
                     for (k, v) in quads.remainder().iter().enumerate() {
-                        fin[k] += *v - *v;
+                        sum[k] += *v;
                     }
                 }
-                let fin = ((fin[0] + fin[1]) + (fin[2] + fin[3])).to_array();
+                let sum = (sum[0] + sum[1]) + (sum[2] + sum[3]);
+                let sum = (sum - sum).to_array();
+                if sum.iter().any(|d| *d != 0.0) {
+                    // Some lane's sum is not finite: v − v for those values, as for the
+                    // plant states.
+                    for part in rest {
+                        for v in part.iter() {
+                            fin += *v - *v;
+                        }
+                    }
+                }
+                let fin = fin.to_array();
                 let mut o = [false; $n];
                 for i in 0..$n {
                     o[i] = fin[i] != 0.0 || f64::from(big[i]) > bound;

@@ -110,6 +110,27 @@ fn check<L: Lanes>(seed: u64) {
             assert_eq!(L::mask_lane(m, j), want, "insane, lane {j}: {x}");
         }
     }
+    // Finite states whose sum overflows are sane (the exact test decides such lanes); a NaN
+    // or ±∞ among them is not, in its lane only.
+    let huge = L::c(if <T<L> as Scalar>::NAME == "f32" {
+        1e38
+    } else {
+        1e308
+    });
+    let mut rest = [huge; 9];
+    rest[4].set_lane(1, f64::NAN);
+    rest[8].set_lane(L::N - 1, f64::NEG_INFINITY);
+    let m = L::insane(&[L::c(1.0)], &[&rest, &[-huge, huge]], 1e6);
+    for j in 0..L::N {
+        let want = j == 1 || j == L::N - 1;
+        assert_eq!(
+            L::mask_lane(m, j),
+            want,
+            "insane with overflowing sums, lane {j} of {:?} {}",
+            L::ISA,
+            <T<L> as Scalar>::NAME
+        );
+    }
 }
 
 /// `flush_tiny` of the scalar twins: 0 strictly below 2⁻⁴⁰ in magnitude for `LaneF32`
