@@ -123,7 +123,8 @@ pub struct BackendArgs {
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// Plants per SIMD vector on the CPU in f64: 1 is the scalar reference path, 4 or 8 the
-    /// lane path (within 1e-9 relative of the scalar path); default: 8 with AVX2 or AVX-512 (without AVX2 the scalar path).
+    /// lane path (within 1e-9 relative of the scalar path); default: 8 with AVX2 or AVX-512
+    /// (without AVX2 the scalar path).
     #[arg(long, value_name = "N")]
     pub cpu_lanes: Option<usize>,
     /// GPU invocations per plant: 1 (a plant in one invocation's registers) or 2, 4, 8,
@@ -174,7 +175,8 @@ pub struct BenchArgs {
     /// Vulkan device such as lavapipe, to compare it with the CPU backend in one run.
     #[arg(long)]
     pub adapter: Option<String>,
-    /// Width of the f64 lane rows (1: scalar rows only); default: 8 with AVX2 or AVX-512 (without AVX2 the scalar path).
+    /// Width of the f64 lane rows (1: scalar rows only); default: 8 with AVX2 or AVX-512
+    /// (without AVX2 the scalar path).
     #[arg(long, value_name = "N")]
     pub cpu_lanes: Option<usize>,
     /// GPU invocations per plant to measure (default: 1 and 16).
@@ -333,7 +335,8 @@ pub struct ValidateArgs {
     #[arg(long, default_value_t = 5)]
     pub show: usize,
     /// Plants per SIMD vector of the CPU f64 reference: 1 is the scalar reference path, 4 or 8 the
-    /// lane path (within 1e-9 relative of the scalar path); default: 8 with AVX2 or AVX-512 (without AVX2 the scalar path).
+    /// lane path (within 1e-9 relative of the scalar path); default: 8 with AVX2 or AVX-512
+    /// (without AVX2 the scalar path).
     #[arg(long, value_name = "N")]
     pub cpu_lanes: Option<usize>,
 }

@@ -144,6 +144,19 @@ pub fn output<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N]) -> T {
     )
 }
 
+/// [`slot_forward`] of slot k of a network with weights `w`, memories `mu` and inputs `x`.
+#[inline(always)]
+fn slot_forward_at<T: Real, const N: usize>(w: &[T], mu: &[T], x: &[T; N], k: usize) -> SlotFwd<T> {
+    slot_forward(
+        x[k],
+        mu[k],
+        w[w_a(N, k)],
+        w[w_m(N, k)],
+        w[w_d(N, k)],
+        w[w_theta(N, k)],
+    )
+}
+
 /// Every slot's [`slot_forward`], written into `slot`, with the φ_k and a_k x_k that
 /// [`combine`] takes.
 #[inline(always)]
@@ -158,16 +171,7 @@ fn forwards<'a, T: Real, const N: usize>(
     let f: &[SlotFwd<T>; N] = crate::real::array_in(
         slot,
         #[inline(always)]
-        |k| {
-            slot_forward(
-                x[k],
-                mu[k],
-                w[w_a(N, k)],
-                w[w_m(N, k)],
-                w[w_d(N, k)],
-                w[w_theta(N, k)],
-            )
-        },
+        |k| slot_forward_at::<T, N>(w, mu, x, k),
     );
     let phi: [T; N] = crate::real::array(
         #[inline(always)]
@@ -330,14 +334,7 @@ fn output_adapt_contracted<T: Real, const N: usize>(
         &mut b_slot,
         #[inline(always)]
         |k| {
-            let f = slot_forward(
-                x[k],
-                mu[k],
-                w[w_a(N, k)],
-                w[w_m(N, k)],
-                w[w_d(N, k)],
-                w[w_theta(N, k)],
-            );
+            let f = slot_forward_at::<T, N>(w, mu, x, k);
             lin += f.ax;
             let prefix = run;
             run *= f.phi;
