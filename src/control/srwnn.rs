@@ -40,9 +40,8 @@ pub fn slot_forward<T: Real>(x: T, mu: T, a: T, m: T, d: T, theta: T) -> SlotFwd
         0,
         #[inline(always)]
         || {
-            // u = x + θμ and z² − 1 as `Real::madd` (fused in the lanes).
-            let inv_d = T::one() / d;
-            let z = (theta.madd(mu, x) - m) * inv_d;
+            // z² − 1 as `Real::madd` (fused in the lanes).
+            let (z, inv_d) = slot_z(x, mu, m, d, theta);
             let e = gaussian(z);
             SlotFwd {
                 z,
@@ -53,6 +52,14 @@ pub fn slot_forward<T: Real>(x: T, mu: T, a: T, m: T, d: T, theta: T) -> SlotFwd
             }
         },
     )
+}
+
+/// (z, 1/d) of one slot: u = x + θμ as `Real::madd` (fused in the lanes) and
+/// z = (u − m)/d as a product with 1/d.
+#[inline(always)]
+fn slot_z<T: Real>(x: T, mu: T, m: T, d: T, theta: T) -> (T, T) {
+    let inv_d = T::one() / d;
+    ((theta.madd(mu, x) - m) * inv_d, inv_d)
 }
 
 /// e^{−z²/2}, the Gaussian of [`slot_forward`] and [`slot_memory`].
@@ -314,7 +321,7 @@ pub fn output_adapt_with<T: Real, const N: usize>(
 /// path. G enters its products flushed (`Real::flush_tiny`), as g does in
 /// [`slot_theta`].
 #[inline(always)]
-fn output_adapt_contracted<T: Real, const N: usize>(
+fn output_adapt_contracted_slots<T: Real, const N: usize>(
     w: &[T],
     mu: &[T],
     x: &[T; N],
@@ -369,7 +376,146 @@ fn output_adapt_contracted<T: Real, const N: usize>(
     y
 }
 
-/// What [`output_adapt_contracted`]'s backward pass reads of one slot.
+/// The most weights of a network that [`output_adapt_contracted`] buffers (4N + 1 for
+/// N ≤ 15 inputs).
+const MAX_NET_W: usize = 61;
+
+/// [`output_adapt_contracted_slots`] with the product of the slots' Gaussians as one
+/// exponential, for the lane arithmetic: φ(z_k) = −z_k e^{−z_k²/2} and
+/// φ'(z_k) = (z_k² − 1) e^{−z_k²/2}, so with E = e^{−Σ z_l²/2} = Π_l e^{−z_l²/2}
+///
+/// ```text
+/// Φ = E Π_l (−z_l)          P_k φ'(z_k) = E (z_k² − 1) Π_{l≠k} (−z_l)
+/// ```
+///
+/// the same values in exact arithmetic, with one exponential a network where the slots take
+/// N (the lane loop waits on exp's latency: docs/performance.md, "Eleventh pass"). Only E
+/// waits for the exponential; the polynomial products proceed beside it. A plant (lane)
+/// whose Σ z_l²/2 is not below [`Real::GAUSSIAN_SUM_CUT`] (or is NaN) takes the slots'
+/// values, lane by lane, so that a plant's result never depends on the other plants of its
+/// vector, and every lane stays bit-identical to the one-plant twin of its type.
+#[inline(always)]
+fn output_adapt_contracted<T: Real, const N: usize>(
+    w: &[T],
+    mu: &[T],
+    x: &[T; N],
+    s: T,
+    lambda: T,
+    sigma: T,
+    mut put: impl FnMut(usize, T),
+) -> T {
+    const { assert!(4 * N < MAX_NET_W) };
+    // Forward: z_k and 1/d_k, the prefix products of the −z_l, Σ z_l² in two running sums
+    // (a dependency chain half as long), and the linear part.
+    let mut lin = T::zero();
+    let mut sq = [T::zero(); 2];
+    let mut pre = T::one();
+    let mut f_slot = std::mem::MaybeUninit::uninit();
+    let f: &[SlotPoly<T>; N] = crate::real::array_in(
+        &mut f_slot,
+        #[inline(always)]
+        |k| {
+            let (z, inv_d) = slot_z(x[k], mu[k], w[w_m(N, k)], w[w_d(N, k)], w[w_theta(N, k)]);
+            lin += w[w_a(N, k)] * x[k];
+            sq[k % 2] = z.madd(z, sq[k % 2]);
+            let prefix = pre;
+            pre *= -z;
+            SlotPoly { z, inv_d, prefix }
+        },
+    );
+    let half = T::c(0.5) * (sq[0] + sq[1]);
+    let slots = !half.lt(T::c(T::GAUSSIAN_SUM_CUT));
+    // E of the lanes beyond the bound is not used: e^0 there keeps their discarded
+    // products free of subnormal numbers.
+    let e = (-T::select(slots, T::zero(), half)).exp_nonpositive();
+    if !T::any(slots) {
+        return gaussian_product_backward(w, mu, x, s, lambda, sigma, f, pre, e, lin, put);
+    }
+    // Some plant is beyond the bound: its lane takes the slots' values.
+    let mut by_slots = [T::zero(); MAX_NET_W];
+    let y_slots = output_adapt_contracted_slots::<T, N>(
+        w,
+        mu,
+        x,
+        s,
+        lambda,
+        sigma,
+        #[inline(always)]
+        |j, v| by_slots[j] = v,
+    );
+    let y = gaussian_product_backward(
+        w,
+        mu,
+        x,
+        s,
+        lambda,
+        sigma,
+        f,
+        pre,
+        e,
+        lin,
+        #[inline(always)]
+        |j, v| put(j, T::select(slots, by_slots[j], v)),
+    );
+    T::select(slots, y_slots, y)
+}
+
+/// The output and the adaptation laws of [`output_adapt_contracted`] from its forward pass
+/// (`f`, Π_l (−z_l) as `poly`, E as `e`, the linear part `lin`): the laws of
+/// [`output_adapt_contracted_slots`] with G = (λ s w) E (z_k² − 1) Π_{l≠k} (−z_l) / d_k.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn gaussian_product_backward<T: Real, const N: usize>(
+    w: &[T],
+    mu: &[T],
+    x: &[T; N],
+    s: T,
+    lambda: T,
+    sigma: T,
+    f: &[SlotPoly<T>; N],
+    poly: T,
+    e: T,
+    lin: T,
+    mut put: impl FnMut(usize, T),
+) -> T {
+    let wout = w[w_out(N)];
+    let big_phi = (e * poly).flush_tiny();
+    let y = wout * big_phi + lin;
+    let ls = lambda * s;
+    let neg_lsig = -(lambda * sigma);
+    let wls = (wout.flush_tiny() * ls).flush_tiny();
+    let c = wls * e;
+    let mut suffix = T::one();
+    for k in (0..N).rev() {
+        let fk = &f[k];
+        // (E λ s w)·((Π_{l≠k} −z_l)(z_k² − 1)), then /d_k: the order keeps the magnitudes of
+        // the slots' products (a small d_k cannot overflow a factor that E would cancel).
+        let p = (fk.prefix * suffix).flush_tiny();
+        let g = ((c * (p * fk.z.madd(fk.z, -T::one()))) * fk.inv_d).flush_tiny();
+        let (ja, jm, jd, jt) = (w_a(N, k), w_m(N, k), w_d(N, k), w_theta(N, k));
+        put(ja, neg_lsig.madd(w[ja], x[k] * ls));
+        put(jm, neg_lsig.madd(w[jm], -g));
+        put(jd, neg_lsig.madd(w[jd], -(g * fk.z)));
+        put(jt, neg_lsig.madd(w[jt], g * mu[k]));
+        suffix *= -fk.z;
+    }
+    let jw = w_out(N);
+    put(jw, neg_lsig.madd(w[jw], big_phi * ls));
+    y
+}
+
+/// What [`gaussian_product_backward`] reads of one slot.
+#[derive(Clone, Copy)]
+struct SlotPoly<T> {
+    /// z_k.
+    z: T,
+    /// 1/d_k.
+    inv_d: T,
+    /// Π_{l<k} (−z_l).
+    prefix: T,
+}
+
+/// What [`output_adapt_contracted_slots`]'s backward pass reads of one slot.
 #[derive(Clone, Copy)]
 struct SlotBack<T> {
     /// z_k.
@@ -441,6 +587,135 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// Random weights, memories and inputs of a network; `spread` scales the inputs, so that
+    /// Σ z²/2 falls below or beyond [`Real::GAUSSIAN_SUM_CUT`].
+    fn random_net<const N: usize>(
+        rng: &mut impl Rng,
+        spread: f64,
+    ) -> (Vec<f64>, Vec<f64>, [f64; N]) {
+        let mut w: Vec<f64> = (0..4 * N + 1).map(|_| rng.gen_range(-0.8..0.8)).collect();
+        for k in 0..N {
+            w[w_d(N, k)] = rng.gen_range(0.6..1.8) * if rng.gen() { 1.0 } else { -1.0 };
+        }
+        w[w_out(N)] = rng.gen_range(0.5..3.0);
+        let mu: Vec<f64> = (0..N).map(|_| rng.gen_range(-0.4..0.4)).collect();
+        let x: [f64; N] = std::array::from_fn(|_| spread * rng.gen_range(-1.2..1.2));
+        (w, mu, x)
+    }
+
+    /// `output_adapt` of networks in the type `L`, built by `build` from the plants' f64
+    /// values (`build(f)` takes lane j from f(j)).
+    fn adapt_in<L: Real, const N: usize>(
+        nets: &[(Vec<f64>, Vec<f64>, [f64; N])],
+        (s, lambda, sigma): (f64, f64, f64),
+        build: impl Fn(&dyn Fn(usize) -> f64) -> L,
+    ) -> (L, Vec<L>) {
+        let v = |f: &dyn Fn(usize) -> f64| build(&|j| f(j % nets.len()));
+        let w: Vec<L> = (0..4 * N + 1).map(|i| v(&|p| nets[p].0[i])).collect();
+        let mu: Vec<L> = (0..N).map(|k| v(&|p| nets[p].1[k])).collect();
+        let x: [L; N] = std::array::from_fn(|k| v(&|p| nets[p].2[k]));
+        let mut dw = vec![L::zero(); 4 * N + 1];
+        let y = output_adapt::<L, N>(&w, &mu, &x, L::c(s), L::c(lambda), L::c(sigma), &mut dw);
+        (y, dw)
+    }
+
+    /// The lane arithmetic's networks (one exponential for the product of the Gaussians
+    /// where Σ z²/2 is below the bound, the Gaussians one by one beyond it): within 1e-12
+    /// relative of the reference in f64 on both sides of the bound; and each lane of a
+    /// vector whose plants lie on different sides is bit-identical to its plant computed
+    /// alone (`LaneF64`, `LaneF32`), so that no plant depends on its neighbours.
+    #[test]
+    fn gaussian_product_agrees_and_keeps_lanes_apart() {
+        use crate::real::lanes::portable::{F32x8, F64x4};
+        use crate::real::scalar::{LaneF32, LaneF64};
+        const N: usize = 12;
+        const REL: f64 = 1e-12;
+        let law = (0.7, 2.5, 0.01);
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(99);
+        let (mut below, mut beyond) = (0, 0);
+        for trial in 0..40 {
+            // Spreads 1 and 3 stay below 600 in f64; 40 takes some slots' z past 34.7.
+            let nets: Vec<_> = [1.0, 40.0, 3.0, 40.0]
+                .iter()
+                .map(|&sp| random_net::<N>(&mut rng, if trial % 2 == 0 { sp } else { 1.0 }))
+                .collect();
+            for (p, net) in nets.iter().enumerate() {
+                let sum: f64 = (0..N)
+                    .map(|k| {
+                        let (w, mu, x) = net;
+                        let z = (w[w_theta(N, k)] * mu[k] + x[k] - w[w_m(N, k)]) / w[w_d(N, k)];
+                        z * z / 2.0
+                    })
+                    .sum();
+                if sum < LaneF64::GAUSSIAN_SUM_CUT {
+                    below += 1;
+                } else {
+                    beyond += 1;
+                }
+                let mut dw = vec![0.0; 4 * N + 1];
+                let y =
+                    output_adapt::<f64, N>(&net.0, &net.1, &net.2, law.0, law.1, law.2, &mut dw);
+                let (yl, dwl) =
+                    adapt_in::<LaneF64, N>(std::slice::from_ref(net), law, |f| LaneF64(f(0)));
+                let scale = dw.iter().fold(y.abs(), |m, v| m.max(v.abs()));
+                for (j, (r, l)) in std::iter::once((y, yl.0))
+                    .chain(dw.iter().copied().zip(dwl.iter().map(|l| l.0)))
+                    .enumerate()
+                {
+                    assert!(
+                        (r - l).abs() <= REL * scale,
+                        "trial {trial} plant {p} (Σz²/2 = {sum}) value {j}: f64 {r:e}, lanes {l:e}"
+                    );
+                }
+            }
+            let (y4, dw4) =
+                adapt_in::<F64x4, N>(&nets, law, |f| F64x4::from_array(std::array::from_fn(f)));
+            let (y8, dw8) = adapt_in::<F32x8, N>(&nets, law, |f| {
+                F32x8::from_array(std::array::from_fn(|j| f(j) as f32))
+            });
+            for (p, net) in nets.iter().enumerate() {
+                let (y1, dw1) =
+                    adapt_in::<LaneF64, N>(std::slice::from_ref(net), law, |f| LaneF64(f(0)));
+                let (y1f, dw1f) =
+                    adapt_in::<LaneF32, N>(
+                        std::slice::from_ref(net),
+                        law,
+                        |f| LaneF32(f(0) as f32),
+                    );
+                for (j, (v, one)) in std::iter::once((y4, y1))
+                    .chain(dw4.iter().copied().zip(dw1))
+                    .enumerate()
+                {
+                    assert_eq!(
+                        v.to_array()[p].to_bits(),
+                        one.0.to_bits(),
+                        "trial {trial} f64 lane {p} value {j}: {} alone, {} in the vector",
+                        one.0,
+                        v.to_array()[p]
+                    );
+                }
+                for (j, (v, one)) in std::iter::once((y8, y1f))
+                    .chain(dw8.iter().copied().zip(dw1f))
+                    .enumerate()
+                {
+                    for lane in [p, p + 4] {
+                        assert_eq!(
+                            v.to_array()[lane].to_bits(),
+                            one.0.to_bits(),
+                            "trial {trial} f32 lane {lane} value {j}: {} alone, {} in the vector",
+                            one.0,
+                            v.to_array()[lane]
+                        );
+                    }
+                }
+            }
+        }
+        assert!(
+            below > 20 && beyond > 20,
+            "both sides of the bound: {below} below, {beyond} beyond"
+        );
     }
 
     #[test]

@@ -123,6 +123,7 @@ macro_rules! lane_scalar {
     (
         $name:ident,
         $e:ident,
+        $cut:expr,
         $exp:expr,
         $exp_flushed:expr,
         $flush:expr,
@@ -153,6 +154,7 @@ macro_rules! lane_scalar {
         impl Real for $name {
             type Mask = bool;
             const CONTRACTS: bool = true;
+            const GAUSSIAN_SUM_CUT: f64 = $cut;
             #[inline(always)]
             fn c(x: f64) -> Self {
                 $name(<$e as Real>::c(x))
@@ -255,6 +257,7 @@ macro_rules! lane_scalar_binop {
 lane_scalar!(
     LaneF64,
     f64,
+    600.0,
     kernels::exp_fma::<f64>,
     kernels::exp_fma::<f64>,
     |x: f64| x,
@@ -272,6 +275,7 @@ lane_scalar!(
 lane_scalar!(
     LaneF32,
     f32,
+    -kernels::EXP_F32_CUT,
     kernels::exp_f32::<f32>,
     kernels::exp_f32_cut::<f32>,
     |x: f32| if x.abs() < kernels::FLUSH_TINY_F32 as f32 {

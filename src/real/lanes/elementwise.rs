@@ -200,6 +200,7 @@ macro_rules! lane_type {
         impl $crate::real::Real for $name {
             type Mask = $mask;
             const CONTRACTS: bool = true;
+            const GAUSSIAN_SUM_CUT: f64 = <$twin as $crate::real::Real>::GAUSSIAN_SUM_CUT;
             #[inline(always)]
             fn c(x: f64) -> Self {
                 Self::from_array([x as $e; $n])
