@@ -148,11 +148,11 @@ pub trait Real:
     const CONTRACTS: bool = false;
     /// Where [`Real::CONTRACTS`] holds, the largest s = Σ_k z_k²/2 for which the networks
     /// take the product of their Gaussians, Π_k e^(−z_k²/2), as one exponential e^(−s)
-    /// ([`crate::control::srwnn`]): a bound below which e^(−s), the products of the z_k and
-    /// every single Gaussian stay normal numbers, unflushed. 600 in f64 (e^(−600) ≈ 2.7e−261,
-    /// |z_k| ≤ 34.7); 40 ln 2 in f32 (−[`kernels::EXP_F32_CUT`], where no Gaussian of
-    /// [`Real::exp_nonpositive_flushed`] is flushed yet). A plant with a larger s, or a NaN,
-    /// takes the Gaussians one by one. Unused by the reference types.
+    /// ([`crate::control::srwnn`]): a bound below which e^(−s) and the products of the z_k
+    /// stay normal numbers. 600 in f64 (e^(−600) ≈ 2.7e−261, every |z_k| ≤ 34.7); a plant
+    /// with a larger s, or a NaN, takes the Gaussians one by one. 0 takes them one by one
+    /// always: the f32 lanes (whose exponential is cheaper, and which measured 10 % slower
+    /// with one exponential) and the reference types.
     const GAUSSIAN_SUM_CUT: f64 = 0.0;
     /// sin x.
     fn sin(self) -> Self;

@@ -381,7 +381,8 @@ fn output_adapt_contracted_slots<T: Real, const N: usize>(
 const MAX_NET_W: usize = 61;
 
 /// [`output_adapt_contracted_slots`] with the product of the slots' Gaussians as one
-/// exponential, for the lane arithmetic: φ(z_k) = −z_k e^{−z_k²/2} and
+/// exponential, for the f64 lane arithmetic (where [`Real::GAUSSIAN_SUM_CUT`] is positive):
+/// φ(z_k) = −z_k e^{−z_k²/2} and
 /// φ'(z_k) = (z_k² − 1) e^{−z_k²/2}, so with E = e^{−Σ z_l²/2} = Π_l e^{−z_l²/2}
 ///
 /// ```text
@@ -405,6 +406,9 @@ fn output_adapt_contracted<T: Real, const N: usize>(
     mut put: impl FnMut(usize, T),
 ) -> T {
     const { assert!(4 * N < MAX_NET_W) };
+    if T::GAUSSIAN_SUM_CUT <= 0.0 {
+        return output_adapt_contracted_slots::<T, N>(w, mu, x, s, lambda, sigma, put);
+    }
     // Forward: z_k and 1/d_k, the prefix products of the −z_l, Σ z_l² in two running sums
     // (a dependency chain half as long), and the linear part.
     let mut lin = T::zero();
@@ -625,7 +629,8 @@ mod tests {
     /// where Σ z²/2 is below the bound, the Gaussians one by one beyond it): within 1e-12
     /// relative of the reference in f64 on both sides of the bound; and each lane of a
     /// vector whose plants lie on different sides is bit-identical to its plant computed
-    /// alone (`LaneF64`, `LaneF32`), so that no plant depends on its neighbours.
+    /// alone (`LaneF64`; and `LaneF32` for the f32 lanes, which take the Gaussians one by
+    /// one), so that no plant depends on its neighbours.
     #[test]
     fn gaussian_product_agrees_and_keeps_lanes_apart() {
         use crate::real::lanes::portable::{F32x8, F64x4};

@@ -275,7 +275,7 @@ lane_scalar!(
 lane_scalar!(
     LaneF32,
     f32,
-    -kernels::EXP_F32_CUT,
+    0.0,
     kernels::exp_f32::<f32>,
     kernels::exp_f32_cut::<f32>,
     |x: f32| if x.abs() < kernels::FLUSH_TINY_F32 as f32 {
