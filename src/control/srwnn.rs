@@ -562,13 +562,7 @@ mod tests {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(N as u64);
         for trial in 0..20 {
             let len = 4 * N + 1;
-            let mut w: Vec<f64> = (0..len).map(|_| rng.gen_range(-0.8..0.8)).collect();
-            for k in 0..N {
-                w[w_d(N, k)] = rng.gen_range(0.6..1.8) * if rng.gen() { 1.0 } else { -1.0 };
-            }
-            w[w_out(N)] = rng.gen_range(0.5..3.0);
-            let mu: Vec<f64> = (0..N).map(|_| rng.gen_range(-0.4..0.4)).collect();
-            let x: [f64; N] = std::array::from_fn(|_| rng.gen_range(-1.2..1.2));
+            let (w, mu, x) = random_net::<N>(&mut rng, 1.0);
             let mut theta = vec![0.0; len];
             let y = output_theta::<f64, N>(&w, &mu, &x, &mut theta);
             assert!((y - output::<f64, N>(&w, &mu, &x)).abs() < 1e-14);
