@@ -150,7 +150,9 @@ pub trait Real:
     /// take the product of their Gaussians, Π_k e^(−z_k²/2), as one exponential e^(−s)
     /// ([`crate::control::srwnn`]): a bound below which e^(−s) and the products of the z_k
     /// stay normal numbers. 600 in f64 (e^(−600) ≈ 2.7e−261, every |z_k| ≤ 34.7); a plant
-    /// with a larger s, or a NaN, takes the Gaussians one by one. 0 takes them one by one
+    /// with a larger finite s takes Φ and the P_k φ'(z_k) as 0 (they are below 1e−245
+    /// there: `srwnn::NEGLIGIBLE_PRODUCT`), one with an infinite or NaN s the Gaussians one
+    /// by one. 0 takes them one by one
     /// always: the f32 lanes (whose exponential is cheaper, and which measured 10 % slower
     /// with one exponential) and the reference types.
     const GAUSSIAN_SUM_CUT: f64 = 0.0;

@@ -391,10 +391,16 @@ const MAX_NET_W: usize = 61;
 ///
 /// the same values in exact arithmetic, with one exponential a network where the slots take
 /// N (the lane loop waits on exp's latency: docs/performance.md, "Eleventh pass"). Only E
-/// waits for the exponential; the polynomial products proceed beside it. A plant (lane)
-/// whose Σ z_l²/2 is not below [`Real::GAUSSIAN_SUM_CUT`] (or is NaN) takes the slots'
-/// values, lane by lane, so that a plant's result never depends on the other plants of its
-/// vector, and every lane stays bit-identical to the one-plant twin of its type.
+/// waits for the exponential; the polynomial products proceed beside it.
+///
+/// A plant (lane) whose s = Σ z_l²/2 is finite but not below the bound C =
+/// [`Real::GAUSSIAN_SUM_CUT`] takes Φ and every P_k φ'(z_k) as 0: there they are below
+/// [`NEGLIGIBLE_PRODUCT`] in magnitude ([`negligible_product_bound`]), far beneath any
+/// rounding of the laws they enter, and E Π (−z_l) could overflow (docs/performance.md,
+/// "Twelfth pass"). A plant whose s is infinite or NaN takes the slots' values
+/// ([`output_adapt_contracted_slots`]), which carry its NaN on. Each choice is made lane by
+/// lane, so that a plant's result never depends on the other plants of its vector, and every
+/// lane stays bit-identical to the one-plant twin of its type.
 #[inline(always)]
 fn output_adapt_contracted<T: Real, const N: usize>(
     w: &[T],
@@ -428,14 +434,25 @@ fn output_adapt_contracted<T: Real, const N: usize>(
         },
     );
     let half = T::c(0.5) * (sq[0] + sq[1]);
-    let slots = !half.lt(T::c(T::GAUSSIAN_SUM_CUT));
+    let beyond = !half.lt(T::c(T::GAUSSIAN_SUM_CUT));
     // E of the lanes beyond the bound is not used: e^0 there keeps their discarded
     // products free of subnormal numbers.
-    let e = (-T::select(slots, T::zero(), half)).exp_nonpositive();
-    if !T::any(slots) {
-        return gaussian_product_backward(w, mu, x, s, lambda, sigma, f, pre, e, lin, put);
+    let e = (-T::select(beyond, T::zero(), half)).exp_nonpositive();
+    let fwd = GaussianProduct {
+        f,
+        poly: pre,
+        e,
+        lin,
+        beyond,
+    };
+    if !T::any(beyond) {
+        return gaussian_product_backward::<T, N, false>(w, mu, x, s, lambda, sigma, &fwd, put);
     }
-    // Some plant is beyond the bound: its lane takes the slots' values.
+    let unbounded = !half.lt(T::c(f64::INFINITY));
+    if !T::any(unbounded) {
+        return gaussian_product_backward::<T, N, true>(w, mu, x, s, lambda, sigma, &fwd, put);
+    }
+    // Some plant has an infinite or NaN z (or z²): its lane takes the slots' values.
     let mut by_slots = [T::zero(); MAX_NET_W];
     let y_slots = output_adapt_contracted_slots::<T, N>(
         w,
@@ -447,55 +464,97 @@ fn output_adapt_contracted<T: Real, const N: usize>(
         #[inline(always)]
         |j, v| by_slots[j] = v,
     );
-    let y = gaussian_product_backward(
+    let y = gaussian_product_backward::<T, N, true>(
         w,
         mu,
         x,
         s,
         lambda,
         sigma,
-        f,
-        pre,
-        e,
-        lin,
+        &fwd,
         #[inline(always)]
-        |j, v| put(j, T::select(slots, by_slots[j], v)),
+        |j, v| put(j, T::select(unbounded, by_slots[j], v)),
     );
-    T::select(slots, y_slots, y)
+    T::select(unbounded, y_slots, y)
 }
 
-/// The output and the adaptation laws of [`output_adapt_contracted`] from its forward pass
-/// (`f`, Π_l (−z_l) as `poly`, E as `e`, the linear part `lin`): the laws of
-/// [`output_adapt_contracted_slots`] with G = (λ s w) E (z_k² − 1) Π_{l≠k} (−z_l) / d_k.
+/// What the lanes beyond [`Real::GAUSSIAN_SUM_CUT`] take as 0 ([`output_adapt_contracted`]):
+/// a bound on |Φ| and on every |P_k φ'(z_k)| of a network of at most 15 inputs whose
+/// Σ z_l²/2 is at least 600 ([`negligible_product_bound`] computes it, and a test holds it
+/// above the bound for every such N).
+pub const NEGLIGIBLE_PRODUCT: f64 = 1e-245;
+
+/// The bound of [`NEGLIGIBLE_PRODUCT`] for a network of `n` inputs whose s = Σ z_l²/2 is at
+/// least `cut` (≥ (n + 1)/2): with a_l = z_l², |Φ| = e^{−s} Π_l a_l^{1/2} and
+/// |P_k φ'(z_k)| = e^{−s} |a_k − 1| Π_{l≠k} a_l^{1/2}; under Σ a_l = 2s the products are
+/// largest (weighted AM–GM) at a_l = 2s/n for Φ, and for P_k φ'(z_k) at a_k = 4s/(n + 1),
+/// a_l = 2s/(n + 1) (where a_k ≥ 1; where a_k < 1 the bound of Φ over n − 1 slots holds, and
+/// is smaller); each bound falls with s beyond (n + 1)/2, so its value at s = `cut` bounds
+/// every larger s.
+pub fn negligible_product_bound(n: usize, cut: f64) -> f64 {
+    let nf = n as f64;
+    let ln_phi = -cut + nf / 2.0 * (2.0 * cut / nf).ln();
+    let ln_dphi =
+        -cut + (4.0 * cut / (nf + 1.0)).ln() + (nf - 1.0) / 2.0 * (2.0 * cut / (nf + 1.0)).ln();
+    ln_phi.max(ln_dphi).exp()
+}
+
+/// The forward pass of [`output_adapt_contracted`] that [`gaussian_product_backward`] reads.
+struct GaussianProduct<'a, T: Real, const N: usize> {
+    /// The slots.
+    f: &'a [SlotPoly<T>; N],
+    /// Π_l (−z_l).
+    poly: T,
+    /// E = e^{−Σ z_l²/2} (1 in the lanes `beyond`).
+    e: T,
+    /// The linear part Σ_k a_k x_k.
+    lin: T,
+    /// The lanes whose Σ z_l²/2 is not below [`Real::GAUSSIAN_SUM_CUT`] (or is NaN): with
+    /// `FLUSH`, their Φ and G are 0.
+    beyond: T::Mask,
+}
+
+/// The output and the adaptation laws of [`output_adapt_contracted`] from its forward pass:
+/// the laws of [`output_adapt_contracted_slots`] with
+/// G = (λ s w) E (z_k² − 1) Π_{l≠k} (−z_l) / d_k; with `FLUSH`, Φ and G are 0 in the lanes
+/// `fwd.beyond`.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn gaussian_product_backward<T: Real, const N: usize>(
+fn gaussian_product_backward<T: Real, const N: usize, const FLUSH: bool>(
     w: &[T],
     mu: &[T],
     x: &[T; N],
     s: T,
     lambda: T,
     sigma: T,
-    f: &[SlotPoly<T>; N],
-    poly: T,
-    e: T,
-    lin: T,
+    fwd: &GaussianProduct<'_, T, N>,
     mut put: impl FnMut(usize, T),
 ) -> T {
+    #[inline(always)]
+    fn flush<T: Real, const FLUSH: bool>(beyond: T::Mask, v: T) -> T {
+        if FLUSH {
+            T::select(beyond, T::zero(), v)
+        } else {
+            v
+        }
+    }
     let wout = w[w_out(N)];
-    let big_phi = (e * poly).flush_tiny();
-    let y = wout * big_phi + lin;
+    let big_phi = flush::<T, FLUSH>(fwd.beyond, (fwd.e * fwd.poly).flush_tiny());
+    let y = wout * big_phi + fwd.lin;
     let ls = lambda * s;
     let neg_lsig = -(lambda * sigma);
     let wls = (wout.flush_tiny() * ls).flush_tiny();
-    let c = wls * e;
+    let c = wls * fwd.e;
     let mut suffix = T::one();
     for k in (0..N).rev() {
-        let fk = &f[k];
+        let fk = &fwd.f[k];
         // (E λ s w)·((Π_{l≠k} −z_l)(z_k² − 1)), then /d_k: the order keeps the magnitudes of
         // the slots' products (a small d_k cannot overflow a factor that E would cancel).
         let p = (fk.prefix * suffix).flush_tiny();
-        let g = ((c * (p * fk.z.madd(fk.z, -T::one()))) * fk.inv_d).flush_tiny();
+        let g = flush::<T, FLUSH>(
+            fwd.beyond,
+            ((c * (p * fk.z.madd(fk.z, -T::one()))) * fk.inv_d).flush_tiny(),
+        );
         let (ja, jm, jd, jt) = (w_a(N, k), w_m(N, k), w_d(N, k), w_theta(N, k));
         put(ja, neg_lsig.madd(w[ja], x[k] * ls));
         put(jm, neg_lsig.madd(w[jm], -g));
@@ -620,7 +679,7 @@ mod tests {
     }
 
     /// The lane arithmetic's networks (one exponential for the product of the Gaussians
-    /// where Σ z²/2 is below the bound, the Gaussians one by one beyond it): within 1e-12
+    /// where Σ z²/2 is below the bound, Φ and G taken as 0 beyond it): within 1e-12
     /// relative of the reference in f64 on both sides of the bound; and each lane of a
     /// vector whose plants lie on different sides is bit-identical to its plant computed
     /// alone (`LaneF64`; and `LaneF32` for the f32 lanes, which take the Gaussians one by
@@ -715,6 +774,108 @@ mod tests {
             below > 20 && beyond > 20,
             "both sides of the bound: {below} below, {beyond} beyond"
         );
+    }
+
+    /// [`NEGLIGIBLE_PRODUCT`] bounds |Φ| and every |P_k φ'(z_k)| of the networks beyond
+    /// the f64 lanes' bound: [`negligible_product_bound`] stays below it for every width the
+    /// lanes run; the bound is met (within a factor 2) at its maximisers, so that its formula
+    /// is not loose; and the reference's products of networks drawn beyond the bound stay
+    /// below it.
+    #[test]
+    fn products_beyond_the_bound_are_negligible() {
+        use crate::real::scalar::LaneF64;
+        let cut = LaneF64::GAUSSIAN_SUM_CUT;
+        // Φ and the P_k φ'(z_k) of z, one slot at a time as the reference computes them.
+        let products = |z: &[f64]| {
+            let phi: Vec<f64> = z.iter().map(|&z| -z * (-0.5 * z * z).exp()).collect();
+            let big_phi: f64 = phi.iter().product();
+            let dphi: Vec<f64> = (0..z.len())
+                .map(|k| {
+                    let others: f64 = (0..z.len()).filter(|&l| l != k).map(|l| phi[l]).product();
+                    others * (z[k] * z[k] - 1.0) * (-0.5 * z[k] * z[k]).exp()
+                })
+                .collect();
+            (big_phi, dphi)
+        };
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        for n in 1..=(MAX_NET_W - 1) / 4 {
+            let bound = negligible_product_bound(n, cut);
+            assert!(
+                bound <= NEGLIGIBLE_PRODUCT,
+                "{n} inputs: bound {bound:e}, NEGLIGIBLE_PRODUCT {NEGLIGIBLE_PRODUCT:e}"
+            );
+            // The maximisers at s = cut: every a_l = 2s/n for Φ; a_0 = 4s/(n + 1) and the
+            // others 2s/(n + 1) for P_0 φ'(z_0).
+            let even = vec![(2.0 * cut / n as f64).sqrt(); n];
+            let mut skew = vec![(2.0 * cut / (n as f64 + 1.0)).sqrt(); n];
+            skew[0] = (4.0 * cut / (n as f64 + 1.0)).sqrt();
+            let best = products(&even).0.abs().max(products(&skew).1[0].abs());
+            assert!(
+                best <= bound && best >= 0.5 * bound,
+                "{n} inputs: the maximisers reach {best:e}, the bound is {bound:e}"
+            );
+            for _ in 0..200 {
+                // Slots of random magnitudes, scaled so that Σ z²/2 lies in [cut, 1.5 cut].
+                let raw: Vec<f64> = (0..n).map(|_| rng.gen_range(-1.0..1.0f64)).collect();
+                let norm: f64 = raw.iter().map(|z| z * z / 2.0).sum();
+                let scale = (rng.gen_range(cut..1.5 * cut) / norm).sqrt();
+                let z: Vec<f64> = raw.iter().map(|z| z * scale).collect();
+                let (big_phi, dphi) = products(&z);
+                for (j, v) in std::iter::once(big_phi).chain(dphi).enumerate() {
+                    assert!(
+                        v.abs() <= bound,
+                        "{n} inputs, z = {z:?}: product {j} is {v:e}, the bound {bound:e}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// Plants whose z (or z²) is not finite take the slots' values in the f64 lanes, which
+    /// carry a NaN as the reference does: in a vector beside plants below and beyond the
+    /// bound, each lane is bit-identical to its plant alone, and NaN where the reference is.
+    #[test]
+    fn unbounded_lanes_take_the_slots_values() {
+        use crate::real::lanes::portable::F64x4;
+        use crate::real::scalar::LaneF64;
+        const N: usize = 9;
+        let law = (0.7, 2.5, 0.01);
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        let mut nets: Vec<_> = [1.0, 40.0, 1.0, 1.0]
+            .iter()
+            .map(|&sp| random_net::<N>(&mut rng, sp))
+            .collect();
+        nets[2].2[3] = f64::NAN;
+        nets[3].2[5] = 1e200;
+        let (y4, dw4) =
+            adapt_in::<F64x4, N>(&nets, law, |f| F64x4::from_array(std::array::from_fn(f)));
+        let mut nan_lanes = 0;
+        for (p, net) in nets.iter().enumerate() {
+            let (y1, dw1) =
+                adapt_in::<LaneF64, N>(std::slice::from_ref(net), law, |f| LaneF64(f(0)));
+            let mut dw = vec![0.0; 4 * N + 1];
+            let y = output_adapt::<f64, N>(&net.0, &net.1, &net.2, law.0, law.1, law.2, &mut dw);
+            for (j, ((v, one), r)) in std::iter::once((y4, y1))
+                .chain(dw4.iter().copied().zip(dw1))
+                .zip(std::iter::once(y).chain(dw))
+                .enumerate()
+            {
+                let v = v.to_array()[p];
+                assert_eq!(
+                    v.to_bits(),
+                    one.0.to_bits(),
+                    "plant {p} value {j}: {} alone, {v} in the vector",
+                    one.0
+                );
+                assert_eq!(
+                    v.is_nan(),
+                    r.is_nan(),
+                    "plant {p} value {j}: lanes {v}, f64 {r}"
+                );
+                nan_lanes += usize::from(v.is_nan());
+            }
+        }
+        assert!(nan_lanes > 0, "some value of the unbounded plants is NaN");
     }
 
     #[test]
