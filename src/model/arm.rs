@@ -40,7 +40,12 @@ pub struct ArmTrig<T> {
 }
 
 impl<T: Real> ArmTrig<T> {
-    /// Evaluates the functions of q once.
+    /// Evaluates the functions of q once. The reference types take the sine and cosine of
+    /// each of the six angles; the lane arithmetic ([`Real::CONTRACTS`]) takes those of q1,
+    /// q2 and q3 and builds the sums' from them by the angle-addition formulas (each a
+    /// product and a fused multiply-add: the same values in exact arithmetic, within a few
+    /// units in the last place of 1 in floating point), three `sin_cos` where the reference
+    /// takes six (docs/performance.md, "Twelfth pass").
     #[inline(always)]
     pub fn new(q: &[T; 3]) -> Self {
         T::scope(
@@ -48,15 +53,24 @@ impl<T: Real> ArmTrig<T> {
             0,
             #[inline(always)]
             || {
-                let q23 = q[1] + q[2];
-                let q12 = q[0] + q[1];
-                let q123 = q12 + q[2];
                 let (s2, c2) = q[1].sin_cos();
                 let (s3, c3) = q[2].sin_cos();
-                let (s23, c23) = q23.sin_cos();
                 let (s1, c1) = q[0].sin_cos();
-                let (s12, c12) = q12.sin_cos();
-                let (s123, c123) = q123.sin_cos();
+                let ((s23, c23), (s12, c12), (s123, c123)) = if T::CONTRACTS {
+                    // sin(a + b) = sin a cos b + cos a sin b, cos(a + b) = cos a cos b −
+                    // sin a sin b; q1 + q2 + q3 as q1 + (q2 + q3).
+                    #[inline(always)]
+                    fn add<T: Real>((sa, ca): (T, T), (sb, cb): (T, T)) -> (T, T) {
+                        (sa.madd(cb, ca * sb), ca.madd(cb, -(sa * sb)))
+                    }
+                    let sc23 = add((s2, c2), (s3, c3));
+                    (sc23, add((s1, c1), (s2, c2)), add((s1, c1), sc23))
+                } else {
+                    let q23 = q[1] + q[2];
+                    let q12 = q[0] + q[1];
+                    let q123 = q12 + q[2];
+                    (q23.sin_cos(), q12.sin_cos(), q123.sin_cos())
+                };
                 Self {
                     c2,
                     c3,
