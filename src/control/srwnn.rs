@@ -426,11 +426,12 @@ fn output_adapt_contracted<T: Real, const N: usize>(
         #[inline(always)]
         |k| {
             let (z, inv_d) = slot_z(x[k], mu[k], w[w_m(N, k)], w[w_d(N, k)], w[w_theta(N, k)]);
+            let nz = -z;
             lin += w[w_a(N, k)] * x[k];
-            sq[k % 2] = z.madd(z, sq[k % 2]);
+            sq[k % 2] = nz.madd(nz, sq[k % 2]);
             let prefix = pre;
-            pre *= -z;
-            SlotPoly { z, inv_d, prefix }
+            pre *= nz;
+            SlotPoly { nz, inv_d, prefix }
         },
     );
     let half = T::c(0.5) * (sq[0] + sq[1]);
@@ -553,14 +554,15 @@ fn gaussian_product_backward<T: Real, const N: usize, const FLUSH: bool>(
         let p = (fk.prefix * suffix).flush_tiny();
         let g = flush::<T, FLUSH>(
             fwd.beyond,
-            ((c * (p * fk.z.madd(fk.z, -T::one()))) * fk.inv_d).flush_tiny(),
+            ((c * (p * fk.nz.madd(fk.nz, -T::one()))) * fk.inv_d).flush_tiny(),
         );
         let (ja, jm, jd, jt) = (w_a(N, k), w_m(N, k), w_d(N, k), w_theta(N, k));
         put(ja, neg_lsig.madd(w[ja], x[k] * ls));
         put(jm, neg_lsig.madd(w[jm], -g));
-        put(jd, neg_lsig.madd(w[jd], -(g * fk.z)));
+        // −(g z_k) as g·(−z_k): the same value, without a negation.
+        put(jd, neg_lsig.madd(w[jd], g * fk.nz));
         put(jt, neg_lsig.madd(w[jt], g * mu[k]));
-        suffix *= -fk.z;
+        suffix *= fk.nz;
     }
     let jw = w_out(N);
     put(jw, neg_lsig.madd(w[jw], big_phi * ls));
@@ -570,8 +572,8 @@ fn gaussian_product_backward<T: Real, const N: usize, const FLUSH: bool>(
 /// What [`gaussian_product_backward`] reads of one slot.
 #[derive(Clone, Copy)]
 struct SlotPoly<T> {
-    /// z_k.
-    z: T,
+    /// −z_k (the factor of the products; z_k² and −G z_k from it, exactly).
+    nz: T,
     /// 1/d_k.
     inv_d: T,
     /// Π_{l<k} (−z_l).

@@ -41,6 +41,15 @@ pub struct RhsOut<T> {
     pub reference: RefSample<T>,
 }
 
+/// The signals at one time ([`ClosedLoop::signals`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Signals<T> {
+    /// The reference at t.
+    pub reference: RefSample<T>,
+    /// The disturbances at t.
+    pub dist: DistSample<T>,
+}
+
 /// What [`ClosedLoop::rhs_pre`] computes.
 #[derive(Clone, Copy, Debug)]
 pub struct RhsPre<T> {
@@ -163,13 +172,13 @@ impl<T: Real> ClosedLoop<T> {
     #[inline(always)]
     pub fn rhs_with(
         &self,
-        t: T,
+        signals: &Signals<T>,
         x: &[T; STATE_LEN],
         mu: &[T; MEM_LEN],
         dx: &mut [T; STATE_LEN],
         put: impl FnMut(usize, T),
     ) -> RhsOut<T> {
-        let pre = self.rhs_pre(t, x);
+        let pre = self.rhs_pre_with(signals, x);
         let xi = self
             .ctrl
             .networks_into(x, mu, &pre.surfaces, PutWeights(put));
@@ -180,13 +189,29 @@ impl<T: Real> ClosedLoop<T> {
     /// trigonometric functions of q and the surfaces (none depends on a network weight).
     #[inline(always)]
     pub fn rhs_pre(&self, t: T, x: &[T; STATE_LEN]) -> RhsPre<T> {
+        self.rhs_pre_with(&self.signals(t), x)
+    }
+
+    /// The signals at `t`: the reference and the disturbances, what the right-hand side
+    /// computes of t alone.
+    #[inline(always)]
+    pub fn signals(&self, t: T) -> Signals<T> {
+        Signals {
+            reference: self.reference.at(t),
+            dist: disturbance_at(&self.disturbances, t),
+        }
+    }
+
+    /// [`ClosedLoop::rhs_pre`] given the signals at t ([`ClosedLoop::signals`]).
+    #[inline(always)]
+    pub fn rhs_pre_with(&self, signals: &Signals<T>, x: &[T; STATE_LEN]) -> RhsPre<T> {
         T::scope(
             "rhs_pre",
             0,
             #[inline(always)]
             || {
-                let reference = self.reference.at(t);
-                let dist = disturbance_at(&self.disturbances, t);
+                let reference = signals.reference;
+                let dist = signals.dist;
                 let q = [x[OFF_Q], x[OFF_Q + 1], x[OFF_Q + 2]];
                 let trig = ArmTrig::new(&q);
                 let surfaces = self.ctrl.surfaces(x, &reference);
@@ -260,6 +285,7 @@ pub struct HeldMemory<'a, T> {
 
 impl<T: Real> FoldedRhs<T, STATE_LEN> for HeldMemory<'_, T> {
     type Out = RhsOut<T>;
+    type At = Signals<T>;
 
     #[inline(always)]
     fn folded(&self) -> std::ops::Range<usize> {
@@ -267,14 +293,19 @@ impl<T: Real> FoldedRhs<T, STATE_LEN> for HeldMemory<'_, T> {
     }
 
     #[inline(always)]
+    fn at(&self, t: T) -> Signals<T> {
+        self.cl.signals(t)
+    }
+
+    #[inline(always)]
     fn eval(
         &self,
-        t: T,
+        signals: &Signals<T>,
         x: &[T; STATE_LEN],
         dx: &mut [T; STATE_LEN],
         put: impl FnMut(usize, T),
     ) -> RhsOut<T> {
-        self.cl.rhs_with(t, x, self.mu, dx, put)
+        self.cl.rhs_with(signals, x, self.mu, dx, put)
     }
 }
 
@@ -303,7 +334,7 @@ mod tests {
         let mut dx = [UNTOUCHED; STATE_LEN];
         let mut put_count = [0usize; STATE_LEN];
         let mut got = [f64::NAN; STATE_LEN];
-        let out2 = cl.rhs_with(0.013, &x, &mu, &mut dx, |j, v| {
+        let out2 = cl.rhs_with(&cl.signals(0.013), &x, &mu, &mut dx, |j, v| {
             put_count[j] += 1;
             got[j] = v;
         });

@@ -140,11 +140,22 @@ impl<T: Real, const N: usize> Rk4InPlace<T, N> {
 pub trait FoldedRhs<T, const N: usize> {
     /// What an evaluation returns besides the derivative.
     type Out;
+    /// What f computes of t alone ([`FoldedRhs::at`]).
+    type At;
     /// The indices handed to `put` (each once per evaluation); `dx` holds the others.
     fn folded(&self) -> std::ops::Range<usize>;
-    /// Evaluates f(t, x): `put(j, ẋ_j)` for j in [`FoldedRhs::folded`], `dx[j] = ẋ_j` for
-    /// the rest.
-    fn eval(&self, t: T, x: &[T; N], dx: &mut [T; N], put: impl FnMut(usize, T)) -> Self::Out;
+    /// The part of f(t, x) that depends on t alone: computed once for the two stages at
+    /// t + h/2 ([`Rk4Folded::rest`]).
+    fn at(&self, t: T) -> Self::At;
+    /// Evaluates f(t, x) given `at` = [`FoldedRhs::at`]`(t)`: `put(j, ẋ_j)` for j in
+    /// [`FoldedRhs::folded`], `dx[j] = ẋ_j` for the rest.
+    fn eval(
+        &self,
+        at: &Self::At,
+        x: &[T; N],
+        dx: &mut [T; N],
+        put: impl FnMut(usize, T),
+    ) -> Self::Out;
 }
 
 /// RK4 over a right-hand side that folds most of its derivative into the stage arithmetic
@@ -225,7 +236,7 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
         let x = if cur < (cur + 2) % 3 { r0 } else { r1 };
         let acc = &mut self.acc;
         let out = f.eval(
-            t,
+            &f.at(t),
             x,
             &mut self.k,
             #[inline(always)]
@@ -260,8 +271,10 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
         let one = T::one();
         let cur = self.cur;
         let (ia, ib) = ((cur + 1) % 3, (cur + 2) % 3);
+        // Stages 2 and 3 share their time, and so what f computes of it alone.
+        let (mid, end) = (f.at(t + half), f.at(t + h));
         for s in 0..3 {
-            let ts = t + [half, half, h][s];
+            let at = if s == 2 { &end } else { &mid };
             // The next stage's input x + c·k, or at the last stage x + h/6 · sum.
             let c = [half, h, sixth][s];
             let b = [T::c(2.0), T::c(2.0), one][s];
@@ -271,7 +284,7 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
             let (input, xr) = if read < cur { (r0, r1) } else { (r1, r0) };
             let acc = &mut self.acc;
             f.eval(
-                ts,
+                at,
                 input,
                 &mut self.k,
                 #[inline(always)]
@@ -340,12 +353,16 @@ mod tests {
     struct Folded;
     impl<T: Real> FoldedRhs<T, 3> for Folded {
         type Out = T;
+        type At = T;
         fn folded(&self) -> std::ops::Range<usize> {
             1..2
         }
-        fn eval(&self, t: T, x: &[T; 3], dx: &mut [T; 3], mut put: impl FnMut(usize, T)) -> T {
+        fn at(&self, t: T) -> T {
+            t
+        }
+        fn eval(&self, t: &T, x: &[T; 3], dx: &mut [T; 3], mut put: impl FnMut(usize, T)) -> T {
             let mut full = [T::zero(); 3];
-            f(t, x, &mut full);
+            f(*t, x, &mut full);
             dx[0] = full[0];
             dx[2] = full[2];
             put(1, full[1]);
