@@ -395,8 +395,9 @@ const MAX_NET_W: usize = 61;
 ///
 /// A plant (lane) whose s = Σ z_l²/2 is finite but not below the bound C =
 /// [`Real::GAUSSIAN_SUM_CUT`] takes Φ and every P_k φ'(z_k) as 0: there they are below
-/// [`NEGLIGIBLE_PRODUCT`] in magnitude ([`negligible_product_bound`]), far beneath any
-/// rounding of the laws they enter, and E Π (−z_l) could overflow (docs/performance.md,
+/// [`NEGLIGIBLE_PRODUCT`] in magnitude ([`negligible_product_bound`]), so that the laws
+/// lose G = (λ s w) P_k φ'(z_k)/d_k below 10⁻²⁴⁵ |λ s w/d_k| and w Φ below 10⁻²⁴⁵ |w| (the
+/// f32 lanes flush at 2⁻⁴⁰), while E Π (−z_l) could overflow there (docs/performance.md,
 /// "Twelfth pass"). A plant whose s is infinite or NaN takes the slots' values
 /// ([`output_adapt_contracted_slots`]), which carry its NaN on. Each choice is made lane by
 /// lane, so that a plant's result never depends on the other plants of its vector, and every
