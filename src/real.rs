@@ -152,9 +152,8 @@ pub trait Real:
     /// stay normal numbers. 600 in f64 (e^(−600) ≈ 2.7e−261, every |z_k| ≤ 34.7); a plant
     /// with a larger finite s takes Φ and the P_k φ'(z_k) as 0 (they are below 1e−245
     /// there: `srwnn::NEGLIGIBLE_PRODUCT`), one with an infinite or NaN s the Gaussians one
-    /// by one. 0 takes them one by one
-    /// always: the f32 lanes (whose exponential is cheaper, and which measured 10 % slower
-    /// with one exponential) and the reference types.
+    /// by one. 0 takes them one by one always: the f32 lanes (whose exponential is cheaper,
+    /// and which measured 10 % slower with one exponential) and the reference types.
     const GAUSSIAN_SUM_CUT: f64 = 0.0;
     /// sin x.
     fn sin(self) -> Self;
