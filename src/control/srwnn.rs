@@ -417,9 +417,12 @@ fn output_adapt_contracted<T: Real, const N: usize>(
         return output_adapt_contracted_slots::<T, N>(w, mu, x, s, lambda, sigma, put);
     }
     // Forward: z_k and 1/d_k, the prefix products of the −z_l, Σ z_l² in two running sums
-    // (a dependency chain half as long), and the linear part.
+    // (a dependency chain half as long), and the linear part. The two sums take turns as
+    // `sq_next`, the one slot k adds to (the sum of the slots of k's parity), so that they
+    // stay in registers: indexed by k % 2 in the slots' loop they were kept in memory, a load
+    // and a store on the chain each slot (docs/performance.md, "Thirteenth pass").
     let mut lin = T::zero();
-    let mut sq = [T::zero(); 2];
+    let (mut sq_next, mut sq_other) = (T::zero(), T::zero());
     let mut pre = T::one();
     let mut f_slot = std::mem::MaybeUninit::uninit();
     let f: &[SlotPoly<T>; N] = crate::real::array_in(
@@ -429,13 +432,15 @@ fn output_adapt_contracted<T: Real, const N: usize>(
             let (z, inv_d) = slot_z(x[k], mu[k], w[w_m(N, k)], w[w_d(N, k)], w[w_theta(N, k)]);
             let nz = -z;
             lin += w[w_a(N, k)] * x[k];
-            sq[k % 2] = nz.madd(nz, sq[k % 2]);
+            let sum = nz.madd(nz, sq_next);
+            (sq_next, sq_other) = (sq_other, sum);
             let prefix = pre;
             pre *= nz;
             SlotPoly { nz, inv_d, prefix }
         },
     );
-    let half = T::c(0.5) * (sq[0] + sq[1]);
+    // The sums of the even and of the odd slots, in either order (a sum of two commutes).
+    let half = T::c(0.5) * (sq_next + sq_other);
     let beyond = !half.lt(T::c(T::GAUSSIAN_SUM_CUT));
     // E of the lanes beyond the bound is not used: e^0 there keeps their discarded
     // products free of subnormal numbers.

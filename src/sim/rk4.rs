@@ -253,52 +253,62 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
     }
 
     /// Stages 2 to 4 of the step [`Rk4Folded::first`] began: the state becomes x(t + h).
-    /// The three stages are one loop around one evaluation of `f`, so that the right-hand
-    /// side is compiled once here (three inlined copies of it made the lane loop's code, and
-    /// its compile time, three times larger); the stage sum is [`stage_sum`] with weights
-    /// (1, 2), (1, 2), (1, 1), which is [`accumulate`] and then `acc + k4` exactly, and the
-    /// last stage writes [`finish`] of it, [`combine`]'s result, where the others write the
-    /// next stage input: both are x + c·v, with (c, v) = (h/6, the sum) at the last stage
-    /// and (the stage's step, k) before it, chosen by the stage index, the same in every
-    /// lane: a plain `if` rather than `Real::select` with a uniform mask, which LLVM turned
-    /// into three blends per component for the f32 and 4 × f64 lanes (docs/performance.md,
-    /// "Eighth pass": +4 to +7 %).
+    /// Stages 2 and 3 are one loop around one evaluation of `f`, and stage 4 a second
+    /// evaluation, so that the right-hand side is compiled twice here rather than three
+    /// times. The stage sum is [`stage_sum`] with weights (1, 2), (1, 2), (1, 1), which is
+    /// [`accumulate`] and then `acc + k4` exactly; stages 2 and 3 write the next stage input
+    /// x + c·k (c = h/2, h), stage 4 writes [`finish`] of the sum, [`combine`]'s result,
+    /// and leaves `acc` as it is ([`Rk4Folded::first`] sets it again). Stage 4 has a loop
+    /// of its own because one loop of three stages chose between the two writes per value,
+    /// a branch and two register moves per vector in the lane loop, and stored the sum
+    /// nobody reads (docs/performance.md, "Thirteenth pass"); a `Real::select` with a
+    /// uniform mask there was slower still ("Eighth pass").
     #[inline(always)]
     pub fn rest<F: FoldedRhs<T, N>>(&mut self, f: &F, t: T, h: T) {
         let half = T::c(0.5) * h;
         let sixth = h / T::c(6.0);
         let folded = f.folded();
         let one = T::one();
+        let two = T::c(2.0);
         let cur = self.cur;
         let (ia, ib) = ((cur + 1) % 3, (cur + 2) % 3);
         // Stages 2 and 3 share their time, and so what f computes of it alone.
         let (mid, end) = (f.at(t + half), f.at(t + h));
-        for s in 0..3 {
-            let at = if s == 2 { &end } else { &mid };
-            // The next stage's input x + c·k, or at the last stage x + h/6 · sum.
-            let c = [half, h, sixth][s];
-            let b = [T::c(2.0), T::c(2.0), one][s];
-            let last = s == 2;
-            let (read, write) = if s % 2 == 0 { (ia, ib) } else { (ib, ia) };
+        for s in 0..2 {
+            let c = [half, h][s];
+            let (read, write) = if s == 0 { (ia, ib) } else { (ib, ia) };
             let (next, [r0, r1]) = write_and_read(&mut self.bufs, write);
             let (input, xr) = if read < cur { (r0, r1) } else { (r1, r0) };
             let acc = &mut self.acc;
             f.eval(
-                at,
+                &mid,
                 input,
                 &mut self.k,
                 #[inline(always)]
                 |j, v| {
-                    let a = stage_sum(acc[j], one, b, v);
-                    acc[j] = a;
-                    next[j] = stage_input(xr[j], c, if last { a } else { v });
+                    acc[j] = stage_sum(acc[j], one, two, v);
+                    next[j] = stage_input(xr[j], c, v);
                 },
             );
             for j in outside::<N>(&folded) {
-                let a = stage_sum(acc[j], one, b, self.k[j]);
-                acc[j] = a;
-                next[j] = stage_input(xr[j], c, if last { a } else { self.k[j] });
+                acc[j] = stage_sum(acc[j], one, two, self.k[j]);
+                next[j] = stage_input(xr[j], c, self.k[j]);
             }
+        }
+        // Stage 4 reads the input stage 3 wrote (`ia`) and writes x(t + h) into `ib`, which
+        // becomes the state.
+        let (next, [r0, r1]) = write_and_read(&mut self.bufs, ib);
+        let (input, xr) = if ia < cur { (r0, r1) } else { (r1, r0) };
+        let acc = &self.acc;
+        f.eval(
+            &end,
+            input,
+            &mut self.k,
+            #[inline(always)]
+            |j, v| next[j] = stage_input(xr[j], sixth, stage_sum(acc[j], one, one, v)),
+        );
+        for j in outside::<N>(&folded) {
+            next[j] = stage_input(xr[j], sixth, stage_sum(acc[j], one, one, self.k[j]));
         }
         self.cur = ib;
     }
