@@ -254,8 +254,8 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
 
     /// Stages 2 to 4 of the step [`Rk4Folded::first`] began: the state becomes x(t + h).
     /// Stages 2 and 3 are one loop around one evaluation of `f`, and stage 4 a second
-    /// evaluation, so that the right-hand side is compiled twice here rather than three
-    /// times. The stage sum is [`stage_sum`] with weights (1, 2), (1, 2), (1, 1), which is
+    /// evaluation: the right-hand side is compiled twice here (three inlined copies made the
+    /// lane loop's code, and its compile time, three times larger). The stage sum is [`stage_sum`] with weights (1, 2), (1, 2), (1, 1), which is
     /// [`accumulate`] and then `acc + k4` exactly; stages 2 and 3 write the next stage input
     /// x + c·k (c = h/2, h), stage 4 writes [`finish`] of the sum, [`combine`]'s result,
     /// and leaves `acc` as it is ([`Rk4Folded::first`] sets it again). Stage 4 has a loop
