@@ -255,14 +255,15 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
     /// Stages 2 to 4 of the step [`Rk4Folded::first`] began: the state becomes x(t + h).
     /// Stages 2 and 3 are one loop around one evaluation of `f`, and stage 4 a second
     /// evaluation: the right-hand side is compiled twice here (three inlined copies made the
-    /// lane loop's code, and its compile time, three times larger). The stage sum is [`stage_sum`] with weights (1, 2), (1, 2), (1, 1), which is
-    /// [`accumulate`] and then `acc + k4` exactly; stages 2 and 3 write the next stage input
-    /// x + c·k (c = h/2, h), stage 4 writes [`finish`] of the sum, [`combine`]'s result,
-    /// and leaves `acc` as it is ([`Rk4Folded::first`] sets it again). Stage 4 has a loop
-    /// of its own because one loop of three stages chose between the two writes per value,
-    /// a branch and two register moves per vector in the lane loop, and stored the sum
-    /// nobody reads (docs/performance.md, "Thirteenth pass"); a `Real::select` with a
-    /// uniform mask there was slower still ("Eighth pass").
+    /// lane loop's code, and its compile time, three times larger). The stage sum is
+    /// [`stage_sum`] with weights (1, 2), (1, 2), (1, 1), which is [`accumulate`] and then
+    /// `acc + k4` exactly; stages 2 and 3 write the next stage input x + c·k (c = h/2, h),
+    /// stage 4 writes [`finish`] of the sum, [`combine`]'s result, and leaves `acc` as it is
+    /// ([`Rk4Folded::first`] sets it again). Stage 4 has a loop of its own because one loop
+    /// of three stages chose between the two writes per value, a branch and two register
+    /// moves per vector in the lane loop, and stored the sum nobody reads
+    /// (docs/performance.md, "Thirteenth pass"); a `Real::select` with a uniform mask there
+    /// was slower still ("Eighth pass").
     #[inline(always)]
     pub fn rest<F: FoldedRhs<T, N>>(&mut self, f: &F, t: T, h: T) {
         let half = T::c(0.5) * h;
