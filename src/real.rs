@@ -166,6 +166,14 @@ pub trait Real:
     fn sin_cos(self) -> (Self, Self) {
         (self.sin(), self.cos())
     }
+    /// [`Real::sin_cos`] of three arguments. The lane types compute the three in one vector
+    /// where each argument has the same bits in every lane (the reference of a pack of
+    /// plants in lock step): the same bits as three [`Real::sin_cos`], since a lane's result
+    /// depends on its own argument only, for a third of the work.
+    #[inline(always)]
+    fn sin_cos3(x: [Self; 3]) -> [(Self, Self); 3] {
+        x.map(Self::sin_cos)
+    }
     /// √x.
     fn sqrt(self) -> Self;
     /// |x|.

@@ -66,9 +66,9 @@ impl<T: Real> Reference<T> {
                     qd: [T::zero(); 3],
                     qdd: [T::zero(); 3],
                 };
+                let trig = T::sin_cos3(crate::real::array(|i| self.omega[i] * t + self.phase[i]));
                 for i in 0..3 {
-                    let arg = self.omega[i] * t + self.phase[i];
-                    let (sn, cs) = arg.sin_cos();
+                    let (sn, cs) = trig[i];
                     let a = self.amplitude[i];
                     let w = self.omega[i];
                     s.q[i] = a * cs;

@@ -247,6 +247,31 @@ macro_rules! lane_type {
                 $crate::real::lanes::elementwise::LaneMath::lane_sin_cos(self)
             }
             #[inline(always)]
+            fn sin_cos3(x: [Self; 3]) -> [(Self, Self); 3] {
+                // Where each argument has the same bits in every lane, the three go into
+                // the lanes of one vector (lane j of a result depends on lane j of the
+                // argument only, so the bits are the same), else one vector each.
+                const { assert!($n >= 3) };
+                let mut same = true;
+                for v in &x {
+                    let a = v.to_array();
+                    let first = a[0].to_bits();
+                    for e in a {
+                        same &= e.to_bits() == first;
+                    }
+                }
+                if !same {
+                    return [x[0].sin_cos(), x[1].sin_cos(), x[2].sin_cos()];
+                }
+                let mut p = [x[0].lanes()[0]; $n];
+                p[1] = x[1].lanes()[0];
+                p[2] = x[2].lanes()[0];
+                let (s, c) = Self::from_array(p).sin_cos();
+                let (s, c) = (s.to_array(), c.to_array());
+                let one = |j: usize| (Self::from_array([s[j]; $n]), Self::from_array([c[j]; $n]));
+                [one(0), one(1), one(2)]
+            }
+            #[inline(always)]
             fn sqrt(self) -> Self {
                 self.map($e::sqrt)
             }
@@ -309,27 +334,48 @@ macro_rules! lane_type {
                 use $crate::real::Real;
                 let zero = Self::c(0.0);
                 let mut fin = zero;
-                let mut big = [0.0; $n];
+                let mut big = zero;
                 for v in plant {
                     fin += *v - *v;
-                    let a = v.abs().to_array();
-                    for i in 0..$n {
-                        big[i] = if a[i] > big[i] { a[i] } else { big[i] };
-                    }
+                    let a = v.abs();
+                    // max(|v|) as a select of whole vectors (a NaN keeps `big`: the sum
+                    // catches it); as a loop over the lanes LLVM regrouped them.
+                    big = Self::select(big.lt(a), a, big);
                 }
-                let mut sum = [zero; 4];
-                for part in rest {
-                    let mut quads = part.chunks_exact(4);
-                    for q in &mut quads {
-                        for k in 0..4 {
-                            sum[k] += q[k];
+                let sum = if std::mem::size_of::<$e>() == 8 {
+                    // f64: eight values a tree, one addition to the sum: one addition a
+                    // value and a chain an eighth as long (partial sums in an array were
+                    // vectorised by LLVM across neighbouring values, in odd pieces).
+                    let mut sum = zero;
+                    for part in rest {
+                        let mut octs = part.chunks_exact(8);
+                        for o in &mut octs {
+                            let a = (o[0] + o[1]) + (o[2] + o[3]);
+                            let b = (o[4] + o[5]) + (o[6] + o[7]);
+                            sum += a + b;
+                        }
+                        for v in octs.remainder() {
+                            sum += *v;
                         }
                     }
-                    for (k, v) in quads.remainder().iter().enumerate() {
-                        sum[k] += *v;
+                    sum
+                } else {
+                    // f32: four partial sums (the tree LLVM turned into sums across the
+                    // lanes of a vector, the wrong way round).
+                    let mut sum = [zero; 4];
+                    for part in rest {
+                        let mut quads = part.chunks_exact(4);
+                        for q in &mut quads {
+                            for k in 0..4 {
+                                sum[k] += q[k];
+                            }
+                        }
+                        for (k, v) in quads.remainder().iter().enumerate() {
+                            sum[k] += *v;
+                        }
                     }
-                }
-                let sum = (sum[0] + sum[1]) + (sum[2] + sum[3]);
+                    (sum[0] + sum[1]) + (sum[2] + sum[3])
+                };
                 let sum = (sum - sum).to_array();
                 if sum.iter().any(|d| *d != 0.0) {
                     // Some lane's sum is not finite: v − v for those values, as for the
@@ -340,7 +386,7 @@ macro_rules! lane_type {
                         }
                     }
                 }
-                let fin = fin.to_array();
+                let (fin, big) = (fin.to_array(), big.to_array());
                 let mut o = [false; $n];
                 for i in 0..$n {
                     o[i] = fin[i] != 0.0 || f64::from(big[i]) > bound;
