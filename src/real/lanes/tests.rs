@@ -99,42 +99,7 @@ fn check<L: Lanes>(seed: u64) {
                 );
             }
         }
-        // Three arguments at once: each the same in every lane (one value, or lane 0's
-        // bits in all but one lane, which takes the other zero or a random value), or not.
-        let one = |x: f64| {
-            let mut u = L::zero();
-            for j in 0..L::N {
-                u.set_lane(j, x);
-            }
-            u
-        };
-        let x0 = v.lane(0);
-        let mut odd = one(x0);
-        let other = if x0 == 0.0 { -x0 } else { arguments(&mut rng) };
-        odd.set_lane(rng.gen_range(0..L::N), other);
-        let threes = [
-            [one(x0), one(v.lane(1)), one(v.lane(L::N - 1))],
-            [one(v.lane(2)), odd, one(x0)],
-            [v, one(x0), vn],
-        ];
-        for args in threes {
-            let r = L::sin_cos3(args);
-            for (i, (sn, cs)) in r.into_iter().enumerate() {
-                for j in 0..L::N {
-                    let x = <T<L> as Real>::c(args[i].lane(j));
-                    let canonical = |y: f64| if y.is_nan() { f64::NAN } else { y }.to_bits();
-                    let (s1, c1) = x.sin_cos();
-                    assert_eq!(
-                        (canonical(sn.lane(j)), canonical(cs.lane(j))),
-                        (canonical(s1.f64()), canonical(c1.f64())),
-                        "sin_cos3, argument {i} = {:e} in lane {j} of {:?} {} (trial {trial})",
-                        x.f64(),
-                        L::ISA,
-                        <T<L> as Scalar>::NAME
-                    );
-                }
-            }
-        }
+        check_sin_cos3(v, vn, &mut rng, trial);
         // The divergence test: a few values scaled into the bound's neighbourhood.
         let scaled = v * L::c(1e6 / 800.0);
         let plant = [scaled, L::c(1.0)];
@@ -241,5 +206,46 @@ fn avx512_lanes_equal_scalar_bit_for_bit() {
         check::<avx512::F64x8>(6);
     } else {
         eprintln!("no AVX-512: skipped");
+    }
+}
+
+/// [`Real::sin_cos3`] of three arguments, each the same in every lane (one value, or lane
+/// 0's bits in all but one lane, which takes the other zero or a random value) or not,
+/// lane by lane against the twin's sin and cos: `v` and `vn` are [`check`]'s arguments.
+fn check_sin_cos3<L: Lanes>(v: L, vn: L, rng: &mut impl Rng, trial: usize) {
+    type T<L> = <L as Lanes>::Twin;
+    let one = |x: f64| {
+        let mut u = L::zero();
+        for j in 0..L::N {
+            u.set_lane(j, x);
+        }
+        u
+    };
+    let x0 = v.lane(0);
+    let mut odd = one(x0);
+    let other = if x0 == 0.0 { -x0 } else { arguments(rng) };
+    odd.set_lane(rng.gen_range(0..L::N), other);
+    let threes = [
+        [one(x0), one(v.lane(1)), one(v.lane(L::N - 1))],
+        [one(v.lane(2)), odd, one(x0)],
+        [v, one(x0), vn],
+    ];
+    for args in threes {
+        let r = L::sin_cos3(args);
+        for (i, (sn, cs)) in r.into_iter().enumerate() {
+            for j in 0..L::N {
+                let x = <T<L> as Real>::c(args[i].lane(j));
+                let canonical = |y: f64| if y.is_nan() { f64::NAN } else { y }.to_bits();
+                let (s1, c1) = x.sin_cos();
+                assert_eq!(
+                    (canonical(sn.lane(j)), canonical(cs.lane(j))),
+                    (canonical(s1.f64()), canonical(c1.f64())),
+                    "sin_cos3, argument {i} = {:e} in lane {j} of {:?} {} (trial {trial})",
+                    x.f64(),
+                    L::ISA,
+                    <T<L> as Scalar>::NAME
+                );
+            }
+        }
     }
 }
