@@ -172,7 +172,8 @@ pub trait Real:
     /// depends on its own argument only, for a third of the work.
     #[inline(always)]
     fn sin_cos3(x: [Self; 3]) -> [(Self, Self); 3] {
-        x.map(Self::sin_cos)
+        // Written out rather than `x.map(..)`, which may stay an outlined call (see [`array`]).
+        [x[0].sin_cos(), x[1].sin_cos(), x[2].sin_cos()]
     }
     /// √x.
     fn sqrt(self) -> Self;
