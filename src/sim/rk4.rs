@@ -47,6 +47,16 @@ pub fn stage_sum<T: Real>(acc: T, a: T, b: T, k: T) -> T {
     b.madd(k, a * acc)
 }
 
+/// [`stage_sum`] with weights (1, 2), acc + 2k, as acc + (k + k): k + k is 2k exactly (for
+/// |k| below half the largest finite number), so the sum rounds once either way and the
+/// value is the same bits as the fused 2·k + acc of the lane arithmetic and the two
+/// roundings of the reference types. Two additions instead of a fused multiply-add: the
+/// lane loop's multiply pipes are its busiest, and no register holds the constant 2.
+#[inline(always)]
+pub fn stage_sum_double<T: Real>(acc: T, k: T) -> T {
+    acc + (k + k)
+}
+
 /// The weights (a, b) of [`stage_sum`] at stages 1..4.
 pub const STAGE_SUM_WEIGHTS: [(f64, f64); 4] = [(0.0, 1.0), (1.0, 2.0), (1.0, 2.0), (1.0, 1.0)];
 
@@ -270,7 +280,6 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
         let sixth = h / T::c(6.0);
         let folded = f.folded();
         let one = T::one();
-        let two = T::c(2.0);
         let cur = self.cur;
         let (ia, ib) = ((cur + 1) % 3, (cur + 2) % 3);
         // Stages 2 and 3 share their time, and so what f computes of it alone.
@@ -287,12 +296,12 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
                 &mut self.k,
                 #[inline(always)]
                 |j, v| {
-                    acc[j] = stage_sum(acc[j], one, two, v);
+                    acc[j] = stage_sum_double(acc[j], v);
                     next[j] = stage_input(xr[j], c, v);
                 },
             );
             for j in outside::<N>(&folded) {
-                acc[j] = stage_sum(acc[j], one, two, self.k[j]);
+                acc[j] = stage_sum_double(acc[j], self.k[j]);
                 next[j] = stage_input(xr[j], c, self.k[j]);
             }
         }
