@@ -62,6 +62,17 @@ fn slot_z<T: Real>(x: T, mu: T, m: T, d: T, theta: T) -> (T, T) {
     ((theta.madd(mu, x) - m) * inv_d, inv_d)
 }
 
+/// (−z, 1/d) of one slot: [`slot_z`]'s −z as (m − u)·(1/d), without a negation. Rounding
+/// to nearest is symmetric, so m − u = −(u − m) and (−a)·b = −(a·b) exactly: the same value
+/// as −z but for the sign of a zero (+0 where u = m, where −z is −0), which changes at most
+/// the sign of zero results downstream (a zero factor makes Φ and the slots' products
+/// zeros of either sign); `tests/lanes.rs` holds the lanes to the f64 path.
+#[inline(always)]
+fn slot_neg_z<T: Real>(x: T, mu: T, m: T, d: T, theta: T) -> (T, T) {
+    let inv_d = T::one() / d;
+    ((m - theta.madd(mu, x)) * inv_d, inv_d)
+}
+
 /// e^{−z²/2}, the Gaussian of [`slot_forward`] and [`slot_memory`].
 #[inline(always)]
 fn gaussian<T: Real>(z: T) -> T {
@@ -429,8 +440,7 @@ fn output_adapt_contracted<T: Real, const N: usize>(
         &mut f_slot,
         #[inline(always)]
         |k| {
-            let (z, inv_d) = slot_z(x[k], mu[k], w[w_m(N, k)], w[w_d(N, k)], w[w_theta(N, k)]);
-            let nz = -z;
+            let (nz, inv_d) = slot_neg_z(x[k], mu[k], w[w_m(N, k)], w[w_d(N, k)], w[w_theta(N, k)]);
             lin += w[w_a(N, k)] * x[k];
             let sum = nz.madd(nz, sq_next);
             (sq_next, sq_other) = (sq_other, sum);
