@@ -23,6 +23,18 @@ pub fn accumulate<T: Real>(acc: T, k: T) -> T {
     T::c(2.0).madd(k, acc)
 }
 
+/// [`accumulate`]'s acc + 2k as acc + (k + k), for the lane path's folds ([`Rk4Folded`]):
+/// k + k is 2k exactly (for |k| below half the largest finite number), so the sum rounds
+/// once either way, to the same bits as the fused 2·k + acc of the lane arithmetic and the
+/// two roundings of the reference types (`tests` compare [`Rk4Folded`] with [`Rk4InPlace`]
+/// bit for bit). Two additions instead of a fused multiply-add: the lane loop's multiply
+/// pipes are its busiest, and no register holds the constant 2. ([`accumulate`] stays as
+/// it is for the GPU kernels generated from it.)
+#[inline(always)]
+pub fn accumulate_by_additions<T: Real>(acc: T, k: T) -> T {
+    acc + (k + k)
+}
+
 /// The step's result x + h/6 (acc + k4), with `acc` = k1 + 2k2 + 2k3.
 #[inline(always)]
 pub fn combine<T: Real>(x: T, sixth: T, acc: T, k4: T) -> T {
@@ -45,16 +57,6 @@ pub fn finish<T: Real>(x: T, sixth: T, sum: T) -> T {
 #[inline(always)]
 pub fn stage_sum<T: Real>(acc: T, a: T, b: T, k: T) -> T {
     b.madd(k, a * acc)
-}
-
-/// [`stage_sum`] with weights (1, 2), acc + 2k, as acc + (k + k): k + k is 2k exactly (for
-/// |k| below half the largest finite number), so the sum rounds once either way and the
-/// value is the same bits as the fused 2·k + acc of the lane arithmetic and the two
-/// roundings of the reference types. Two additions instead of a fused multiply-add: the
-/// lane loop's multiply pipes are its busiest, and no register holds the constant 2.
-#[inline(always)]
-pub fn stage_sum_double<T: Real>(acc: T, k: T) -> T {
-    acc + (k + k)
 }
 
 /// The weights (a, b) of [`stage_sum`] at stages 1..4.
@@ -266,8 +268,8 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
     /// Stages 2 and 3 are one loop around one evaluation of `f`, and stage 4 a second
     /// evaluation: the right-hand side is compiled twice here (three inlined copies made the
     /// lane loop's code, and its compile time, three times larger). The stage sum is
-    /// [`stage_sum`] with weights (1, 2), (1, 2), (1, 1), which is [`accumulate`] and then
-    /// `acc + k4` exactly; stages 2 and 3 write the next stage input x + c·k (c = h/2, h),
+    /// [`accumulate_by_additions`] at stages 2 and 3 ([`accumulate`]'s value) and
+    /// [`stage_sum`] with weights (1, 1), `acc + k4` exactly, at stage 4; stages 2 and 3 write the next stage input x + c·k (c = h/2, h),
     /// stage 4 writes [`finish`] of the sum, [`combine`]'s result, and leaves `acc` as it is
     /// ([`Rk4Folded::first`] sets it again). Stage 4 has a loop of its own because one loop
     /// of three stages chose between the two writes per value, a branch and two register
@@ -296,12 +298,12 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
                 &mut self.k,
                 #[inline(always)]
                 |j, v| {
-                    acc[j] = stage_sum_double(acc[j], v);
+                    acc[j] = accumulate_by_additions(acc[j], v);
                     next[j] = stage_input(xr[j], c, v);
                 },
             );
             for j in outside::<N>(&folded) {
-                acc[j] = stage_sum_double(acc[j], self.k[j]);
+                acc[j] = accumulate_by_additions(acc[j], self.k[j]);
                 next[j] = stage_input(xr[j], c, self.k[j]);
             }
         }
