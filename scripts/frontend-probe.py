@@ -3,8 +3,8 @@
 
 A measurement aid for docs/performance.md ("Sixteenth pass"), not part of the tool or its
 tests. It writes an x86-64 assembly loop whose body is B copies of a 20-instruction block
-with roughly the f64 lane loop's mix (11 loads of which 7 as memory operands, 4 stores,
-4 multiplications, 4 fused multiply-adds, 4 additions, a blend, a broadcast; the chains
+with roughly the f64 lane loop's mix (8 loads: 3 moves, 4 memory operands and a broadcast;
+4 stores, 4 multiplications, 4 fused multiply-adds, 3 additions, a blend; the chains
 inside a block are 3-4 deep and blocks are independent), compiles it with `cc`, runs it
 for the same number of instructions at each body size on one core, and prints the
 instructions per cycle at the clock given (default 3.0 GHz, what a dependent-add loop

@@ -269,9 +269,10 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
     /// evaluation: the right-hand side is compiled twice here (three inlined copies made the
     /// lane loop's code, and its compile time, three times larger). The stage sum is
     /// [`accumulate_by_additions`] at stages 2 and 3 ([`accumulate`]'s value) and
-    /// [`stage_sum`] with weights (1, 1), `acc + k4` exactly, at stage 4; stages 2 and 3 write the next stage input x + c·k (c = h/2, h),
-    /// stage 4 writes [`finish`] of the sum, [`combine`]'s result, and leaves `acc` as it is
-    /// ([`Rk4Folded::first`] sets it again). Stage 4 has a loop of its own because one loop
+    /// [`stage_sum`] with weights (1, 1), `acc + k4` exactly, at stage 4; stages 2 and 3
+    /// write the next stage input x + c·k (c = h/2, h), stage 4 writes [`finish`] of the
+    /// sum, [`combine`]'s result, and leaves `acc` as it is ([`Rk4Folded::first`] sets it
+    /// again). Stage 4 has a loop of its own because one loop
     /// of three stages chose between the two writes per value, a branch and two register
     /// moves per vector in the lane loop, and stored the sum nobody reads
     /// (docs/performance.md, "Thirteenth pass"); a `Real::select` with a uniform mask there
