@@ -12,9 +12,12 @@ measures on the AMD EPYC machines of these passes).
 
 A body that fits the op cache (Zen 3: 4 096 operations) is fed from it; a larger one is
 decoded again every iteration, as the code of the lane loop that runs a few times a step
-is. Usage:
+is. With `short` as the third argument every memory operand has a one-byte displacement
+(offsets 0-96) instead of a four-byte one (0-16 352), so the same instructions take about
+4.9 bytes each instead of 6.8: what the decoders' bytes a cycle limit, rather than their
+instructions a cycle (docs/performance.md, "Seventeenth pass"). Usage:
 
-    python3 scripts/frontend-probe.py [GHZ] [CPU]
+    python3 scripts/frontend-probe.py [GHZ] [CPU] [short]
 """
 
 import os
@@ -68,7 +71,7 @@ int main(int argc, char **argv) {
 """
 
 
-def body(blocks: int) -> str:
+def body(blocks: int, short: bool) -> str:
     rnd = random.Random(1)
     lines = [
         ".intel_syntax noprefix",
@@ -80,9 +83,10 @@ def body(blocks: int) -> str:
     ]
     for _ in range(blocks):
         # Loads from a 16 KB region, stores to a separate 8 KB one: both stay in L1D and no
-        # load depends on a store.
-        offs = {f"r{i}": rnd.randrange(512) * 32 for i in range(8)}
-        offs.update({f"w{i}": rnd.randrange(256) * 32 for i in range(4)})
+        # load depends on a store. Short: the first 128 bytes of each, one-byte offsets.
+        reads, writes = (4, 4) if short else (512, 256)
+        offs = {f"r{i}": rnd.randrange(reads) * 32 for i in range(8)}
+        offs.update({f"w{i}": rnd.randrange(writes) * 32 for i in range(4)})
         lines.append(BLOCK.format(**offs).rstrip("\n"))
     lines += ["  dec rdi", "  jnz 1b", "  vzeroupper", "  ret", ""]
     return "\n".join(lines)
@@ -91,17 +95,21 @@ def body(blocks: int) -> str:
 def main() -> None:
     ghz = float(sys.argv[1]) if len(sys.argv) > 1 else 3.0
     cpu = sys.argv[2] if len(sys.argv) > 2 else "0"
+    short = len(sys.argv) > 3 and sys.argv[3] == "short"
     total = 3_000_000_000
     with tempfile.TemporaryDirectory() as d:
         c = os.path.join(d, "main.c")
         with open(c, "w") as f:
             f.write(MAIN_C)
-        print(f"{'body (instructions)':>20} {'bytes':>8} {'IPC at %.1f GHz' % ghz:>16}")
+        print(
+            f"{'body (instructions)':>20} {'bytes':>8} {'bytes each':>11}"
+            f" {'IPC at %.1f GHz' % ghz:>16} {'bytes a cycle':>14}"
+        )
         for blocks in (25, 100, 200, 400, 680):
             s = os.path.join(d, f"body{blocks}.S")
             exe = os.path.join(d, f"probe{blocks}")
             with open(s, "w") as f:
-                f.write(body(blocks))
+                f.write(body(blocks, short))
             subprocess.run(["cc", "-O2", "-o", exe, c, s], check=True, capture_output=True)
             size = subprocess.run(["size", "-A", exe], capture_output=True, text=True).stdout
             text = next(int(l.split()[1]) for l in size.splitlines() if l.startswith(".text"))
@@ -113,7 +121,10 @@ def main() -> None:
             ).stdout.split()
             secs, instrs = float(out[0]), int(out[1])
             ipc = instrs / secs / (ghz * 1e9)
-            print(f"{blocks * PER_BLOCK:>20} {text:>8} {ipc:>16.2f}")
+            each = text / (blocks * PER_BLOCK)
+            print(
+                f"{blocks * PER_BLOCK:>20} {text:>8} {each:>11.2f} {ipc:>16.2f} {ipc * each:>14.1f}"
+            )
 
 
 if __name__ == "__main__":

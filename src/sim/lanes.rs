@@ -633,3 +633,6 @@ pub fn simulate_lanes(plants: &[RunParams], cfg: LaneConfig) -> Vec<RunOutput> {
         .map(|o| o.expect("every plant is integrated"))
         .collect()
 }
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod phase_probe;
