@@ -272,9 +272,9 @@ impl<T: Real, const N: usize> Rk4Folded<T, N> {
     /// [`stage_sum`] with weights (1, 1), `acc + k4` exactly, at stage 4; stages 2 and 3
     /// write the next stage input x + c·k (c = h/2, h), stage 4 writes [`finish`] of the
     /// sum, [`combine`]'s result, and leaves `acc` as it is ([`Rk4Folded::first`] sets it
-    /// again). Stage 4 has a loop of its own because one loop
-    /// of three stages chose between the two writes per value, a branch and two register
-    /// moves per vector in the lane loop, and stored the sum nobody reads
+    /// again). Stage 4 has a loop of its own because one loop of three stages chose between
+    /// the two writes per value, a branch and two register moves per vector in the lane
+    /// loop, and stored the sum nobody reads
     /// (docs/performance.md, "Thirteenth pass"); a `Real::select` with a uniform mask there
     /// was slower still ("Eighth pass").
     #[inline(always)]

@@ -240,6 +240,7 @@ fn phase_order_against_pack_order() {
     let mut totals = vec![Vec::new(); rows.len()];
     let mut split = vec![String::new(); rows.len()];
     let mut step = Vec::new();
+    let mut whole = packs(1).pop().unwrap();
     for _ in 0..REPEATS {
         for (r, (order, n, phases)) in rows.iter().enumerate() {
             let mut scr: Vec<_> = (0..*n).map(|_| Scratch::new()).collect();
@@ -253,12 +254,11 @@ fn phase_order_against_pack_order() {
                 .join(", ");
         }
         // The whole step as the lane loop runs it, for scale.
-        let mut pk = packs(1).pop().unwrap();
         let a = unsafe { _rdtsc() };
         for _ in 0..ROUNDS / 4 {
             unsafe {
-                top_avx2(&mut pk);
-                advance_avx2(&mut pk);
+                top_avx2(&mut whole);
+                advance_avx2(&mut whole);
             }
         }
         step.push((unsafe { _rdtsc() } - a) as f64 / (ROUNDS / 4) as f64 / 4.0);
@@ -283,7 +283,8 @@ fn phase_order_against_pack_order() {
         step.join(" ")
     );
 
-    // The order is only an order: one evaluation of each pack gives the same bits either way.
+    // The order is only an order: the same evaluations of each pack (a round and its warm-up,
+    // summed into the stage sums) give the same bits either way.
     let mut by_pack: Vec<_> = (0..4).map(|_| Scratch::new()).collect();
     let mut by_phase: Vec<_> = (0..4).map(|_| Scratch::new()).collect();
     measure(&pks, &mut by_pack, &full, "pack", 1);
